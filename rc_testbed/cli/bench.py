@@ -1,0 +1,30 @@
+"""`rc-testbed bench`: print every benchmark figure as a table, or as JSON."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="measure speeds (physics, rendering, collection, training, closed loop)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--only", nargs="+", metavar="AREA", help="run only these areas (see --list)")
+    p.add_argument("--list", action="store_true", help="list the benchmark areas and exit")
+    p.add_argument("--quick", action="store_true", help="shorter measurements (noisier)")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from rc_testbed import bench
+
+    if args.list:
+        print("\n".join(bench.areas()))
+        return 0
+    log = (lambda name: print(f"[bench] {name} ...", file=sys.stderr))
+    figures = bench.run(only=args.only, quick=args.quick, progress=log)
+    if args.json:
+        print(json.dumps({"figures": [f.as_dict() for f in figures]}, indent=2))
+    else:
+        print(bench.format_table(figures))
+    return 0

@@ -1,0 +1,4 @@
+import os
+
+# Tests render headless; choose EGL unless the caller picked a back end.
+os.environ.setdefault("MUJOCO_GL", "egl")
