@@ -1,0 +1,243 @@
+"""Read a dataset into flat in-memory arrays for training.
+
+Flat order: episodes ascending, within an episode car 0 then car 1, frames in
+time order. Every per-frame array has the same first axis N = `num_frames`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+
+from rc_testbed.data import schema, windows
+from rc_testbed.data.schema import DatasetError
+from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
+
+_READ_BLOCK = 256  # frames of images decoded (and resized) at a time, to bound memory
+_FIX = "delete it and re-run `rc-testbed collect` on this folder, which resumes and rewrites missing episodes"
+
+
+def _decode_attrs(raw) -> dict:
+    out = {}
+    for key, value in raw.items():
+        if isinstance(value, bytes):
+            value = value.decode()
+        if isinstance(value, np.generic):
+            value = value.item()
+        if key.endswith("_json"):
+            out[key[: -len("_json")]] = json.loads(value)
+        elif key == "mode_codes":
+            out[key] = json.loads(value)
+        else:
+            out[key] = value
+    return out
+
+
+def _dataset(f: h5py.File, path: str, col: schema.Column) -> h5py.Dataset:
+    if path not in f:
+        raise KeyError(f"column {path!r} missing")
+    ds = f[path]
+    if ds.dtype != np.dtype(col.dtype):
+        raise KeyError(f"column {path!r} has dtype {ds.dtype}, schema says {col.dtype}")
+    return ds
+
+
+def _wrap(path: Path, err: Exception) -> DatasetError:
+    return DatasetError(f"{path}: cannot read episode ({type(err).__name__}: {err}). The file is damaged or incomplete: {_FIX}.")
+
+
+def read_episode(path) -> dict:
+    """Read one episode file completely: {"cars": [dict], "state": dict, "attrs": dict}.
+
+    Raises DatasetError naming the file if it is damaged or off-schema.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = _decode_attrs(f.attrs)
+            _check_version(path, attrs)
+            cars = []
+            for c in range(int(attrs["num_cars"])):
+                g = schema.car_group(c)
+                cars.append({col.name: _dataset(f, f"{g}/{col.name}", col)[...] for col in schema.CAR_COLUMNS})
+            state = {col.name: _dataset(f, f"state/{col.name}", col)[...] for col in schema.STATE_COLUMNS}
+    except DatasetError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError) as err:
+        raise _wrap(path, err) from err
+    return {"cars": cars, "state": state, "attrs": attrs}
+
+
+def _check_version(path: Path, attrs: dict) -> None:
+    if attrs.get("schema_version") != schema.SCHEMA_VERSION:
+        raise DatasetError(
+            f"{path}: schema_version {attrs.get('schema_version')!r}, this rc_testbed reads "
+            f"{schema.SCHEMA_VERSION}; use a matching rc_testbed or re-collect"
+        )
+
+
+def _resize_block(block: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
+    if size is None or block.shape[1:3] == size:
+        return block
+    h, w = size
+    # INTER_AREA averages source pixels: the right filter for down-sampling.
+    return np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in block])
+
+
+@dataclass(eq=False)
+class Dataset:
+    """Flat in-memory view of a dataset; see module docstring for the order.
+
+    images uint8 (N,H,W,3) or None (load_images=False); labels float32 (N,2)
+    [steering, throttle]; executed float32 (N,2); gate bool; episode_id int32;
+    car int8; segment int32 (id within the car's episode); segment_start int64;
+    mode uint8; speed_mps float32 m/s; pose float32 (N,3) m,m,rad; track float32
+    (N,3) m,m,rad; time_s float64 s.
+    """
+
+    dataset_dir: Path
+    meta: dict
+    episodes: list[int]
+    episode_attrs: dict[int, dict]
+    images: np.ndarray | None
+    labels: np.ndarray
+    executed: np.ndarray
+    gate: np.ndarray
+    episode_id: np.ndarray
+    car: np.ndarray
+    segment: np.ndarray
+    segment_start: np.ndarray
+    mode: np.ndarray
+    speed_mps: np.ndarray
+    pose: np.ndarray
+    track: np.ndarray
+    time_s: np.ndarray
+    mode_names: dict[int, str] = field(default_factory=lambda: dict(schema.MODE_NAMES))
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.labels.shape[0])
+
+    def windows(self, n_frames: int, stride: int = 1, gated_only: bool = True,
+                episodes=None) -> np.ndarray:
+        """int64 indices of window end frames whose whole window lies in one segment.
+
+        gated_only: keep only ends whose gate is set (earlier frames are inputs only).
+        episodes: restrict to these episode indices (e.g. a train/validation split).
+        """
+        mask = self.gate.copy() if gated_only else np.ones(self.num_frames, dtype=bool)
+        if episodes is not None:
+            mask &= np.isin(self.episode_id, np.asarray(list(episodes), dtype=np.int64))
+        return windows.valid_window_ends(self.segment_start, n_frames, stride, mask)
+
+    def stack(self, indices, n_frames: int, stride: int = 1) -> np.ndarray:
+        """uint8 (B, n_frames, H, W, 3) frame stacks ending at `indices`, oldest first."""
+        if self.images is None:
+            raise ValueError("dataset was opened with load_images=False")
+        idx = windows.window_indices(indices, self.segment_start, n_frames, stride)
+        return self.images[idx]
+
+
+def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True) -> Dataset:
+    """Load a dataset folder into memory.
+
+    image_size: None (as stored), an int (square) or (height, width) in pixels;
+    frames are resized with cv2.INTER_AREA while loading.
+    episodes: iterable of episode indices to load (default: all complete ones).
+    load_images: False skips the image columns (fast, for summaries).
+    """
+    root = Path(dataset_dir)
+    if not root.is_dir():
+        raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect {root}` first)")
+    meta = read_meta(root)
+    if meta.get("schema_version") != schema.SCHEMA_VERSION:
+        raise DatasetError(
+            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads {schema.SCHEMA_VERSION}"
+        )
+    available = finished_episodes(root)
+    if episodes is None:
+        chosen = sorted(available)
+    else:
+        chosen = sorted({int(e) for e in episodes})
+        missing = sorted(set(chosen) - available)
+        if missing:
+            raise DatasetError(f"{root}: requested episode(s) {missing} not found in {episodes_dir(root)}")
+    if not chosen:
+        raise DatasetError(f"{root}: no complete episodes in {episodes_dir(root)} (run or resume `rc-testbed collect`)")
+    size = None
+    if image_size is not None:
+        size = (int(image_size), int(image_size)) if np.isscalar(image_size) else tuple(int(s) for s in image_size)
+
+    small_names = [c.name for c in schema.CAR_COLUMNS if c.name != "images"]
+    parts: dict[str, list] = {n: [] for n in small_names + ["episode_id", "car"]}
+    episode_attrs: dict[int, dict] = {}
+    layout = []  # (path, car, n_frames, image HxW) for the image pass
+    for e in chosen:
+        path = episode_path(root, e)
+        try:
+            with h5py.File(path, "r") as f:
+                attrs = _decode_attrs(f.attrs)
+                _check_version(path, attrs)
+                episode_attrs[e] = attrs
+                for c in range(int(attrs["num_cars"])):
+                    g = schema.car_group(c)
+                    cols = {col.name: _dataset(f, f"{g}/{col.name}", col) for col in schema.CAR_COLUMNS}
+                    t = cols["steering"].shape[0]
+                    for n in small_names:
+                        parts[n].append(cols[n][...])
+                    parts["episode_id"].append(np.full(t, e, dtype=np.int32))
+                    parts["car"].append(np.full(t, c, dtype=np.int8))
+                    layout.append((path, c, t, tuple(cols["images"].shape[1:3])))
+        except DatasetError:
+            raise
+        except (OSError, KeyError, ValueError, RuntimeError) as err:
+            raise _wrap(path, err) from err
+
+    flat = {n: np.concatenate(v) for n, v in parts.items()}
+    images = _load_images(layout, size) if load_images else None
+    return Dataset(
+        dataset_dir=root,
+        meta=meta,
+        episodes=chosen,
+        episode_attrs=episode_attrs,
+        images=images,
+        labels=np.stack([flat["steering"], flat["throttle"]], axis=1).astype(np.float32),
+        executed=np.stack([flat["executed_steering"], flat["executed_throttle"]], axis=1).astype(np.float32),
+        gate=flat["gate"],
+        episode_id=flat["episode_id"],
+        car=flat["car"],
+        segment=flat["segment"],
+        segment_start=windows.segment_starts(flat["episode_id"], flat["car"], flat["segment"]),
+        mode=flat["mode"],
+        speed_mps=flat["speed_mps"],
+        pose=flat["pose"],
+        track=flat["track"],
+        time_s=flat["time_s"],
+    )
+
+
+def _load_images(layout: list, size: tuple[int, int] | None) -> np.ndarray:
+    shapes = {hw for *_, hw in layout}
+    if size is None and len(shapes) > 1:
+        raise DatasetError(f"episodes store images of different sizes {sorted(shapes)}; pass image_size")
+    h, w = size if size is not None else shapes.pop()
+    total = sum(t for _, _, t, _ in layout)
+    # Preallocate once: concatenating per-episode arrays would double peak memory.
+    out = np.empty((total, h, w, 3), dtype=np.uint8)
+    pos = 0
+    for path, c, t, _ in layout:
+        try:
+            with h5py.File(path, "r") as f:
+                ds = f[f"{schema.car_group(c)}/images"]
+                for s in range(0, t, _READ_BLOCK):
+                    block = ds[s: min(s + _READ_BLOCK, t)]
+                    out[pos + s: pos + s + len(block)] = _resize_block(block, size)
+        except (OSError, KeyError, ValueError, RuntimeError) as err:
+            raise _wrap(path, err) from err
+        pos += t
+    return out

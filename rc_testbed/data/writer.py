@@ -1,0 +1,228 @@
+"""Atomic episode writer: a killed collection leaves only complete episodes.
+
+Layout::
+
+    DIR/dataset.json                  dataset-level metadata (schema_version, config, seed, created)
+    DIR/episodes/episode_000000.h5    one HDF5 file per episode
+
+Every file is written under a temporary name in the same folder (so the rename
+never crosses a file system), flushed to disk, and `os.replace`d into place, which
+POSIX makes atomic: readers see either no episode or a complete one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rc_testbed.data import schema
+from rc_testbed.data.schema import DatasetError
+
+EPISODES_DIRNAME = "episodes"
+META_FILENAME = "dataset.json"
+TMP_PREFIX = ".tmp-"  # temporaries start with this; the reader ignores them
+_EPISODE_RE = re.compile(r"^episode_(\d{6,})\.h5$")
+
+
+def episodes_dir(dataset_dir) -> Path:
+    return Path(dataset_dir) / EPISODES_DIRNAME
+
+
+def episode_path(dataset_dir, index: int) -> Path:
+    return episodes_dir(dataset_dir) / schema.episode_filename(index)
+
+
+def _fsync_dir(path: Path) -> None:
+    # The rename itself must reach the disk too, or a power cut can lose it.
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX + path.name + ".")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def read_meta(dataset_dir) -> dict:
+    """The dataset.json dict; DatasetError when it is missing or unreadable."""
+    path = Path(dataset_dir) / META_FILENAME
+    if not path.is_file():
+        raise DatasetError(
+            f"{path} not found: {dataset_dir} is not an rc_testbed dataset "
+            "(run `rc-testbed collect` to create one)"
+        )
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} is unreadable ({err}); restore it or re-run collect in a new folder") from err
+
+
+def clean_temporaries(dataset_dir) -> list[Path]:
+    """Delete leftover temporaries of killed writes; returns what was removed.
+
+    Call it only while no other process writes into this dataset (init_dataset does).
+    """
+    removed = []
+    for folder in (Path(dataset_dir), episodes_dir(dataset_dir)):
+        if folder.is_dir():
+            for p in folder.glob(TMP_PREFIX + "*"):
+                p.unlink(missing_ok=True)
+                removed.append(p)
+    return removed
+
+
+def init_dataset(dataset_dir, meta: dict) -> dict:
+    """Create (or reopen for resume) a dataset folder; returns the stored metadata.
+
+    meta: JSON-serialisable dict, typically {"config": {...}, "seed": int, ...}.
+    The writer adds schema_version and created (UTC ISO time). Reopening an
+    existing dataset refuses another schema version, or a different config or
+    seed, because mixing them would make the dataset lie about how it was made.
+    Stale temporaries from a killed run are removed.
+    """
+    root = Path(dataset_dir)
+    meta_path = root / META_FILENAME
+    if meta_path.exists():
+        old = read_meta(root)
+        version = old.get("schema_version")
+        if version != schema.SCHEMA_VERSION:
+            raise DatasetError(
+                f"{meta_path}: dataset has schema_version {version!r}, this rc_testbed writes "
+                f"{schema.SCHEMA_VERSION}; refusing to mix them. Collect into a new folder."
+            )
+        for key in ("config", "seed"):
+            if key in meta and key in old and _jsonable(meta[key]) != old[key]:
+                raise DatasetError(
+                    f"{meta_path}: existing dataset was made with a different {key!r}; "
+                    "resume with the same settings or collect into a new folder"
+                )
+        episodes_dir(root).mkdir(parents=True, exist_ok=True)
+        clean_temporaries(root)
+        return old
+    if "schema_version" in meta and meta["schema_version"] != schema.SCHEMA_VERSION:
+        raise DatasetError(f"meta asks for schema_version {meta['schema_version']!r}; this writer is {schema.SCHEMA_VERSION}")
+    episodes_dir(root).mkdir(parents=True, exist_ok=True)
+    clean_temporaries(root)
+    stored = _jsonable(dict(meta))
+    stored["schema_version"] = schema.SCHEMA_VERSION
+    stored.setdefault("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+    stored.setdefault("frame_rate_hz", schema.FRAME_RATE_HZ)
+    _atomic_write_text(meta_path, json.dumps(stored, indent=2, sort_keys=True) + "\n")
+    return stored
+
+
+def _jsonable(value):
+    """Round-trip through JSON so comparisons see what is stored (tuples -> lists)."""
+    return json.loads(json.dumps(value, default=_json_default))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def finished_episodes(dataset_dir) -> set[int]:
+    """Indices of complete episodes (by file name only: only complete ones are ever renamed in)."""
+    folder = episodes_dir(dataset_dir)
+    if not folder.is_dir():
+        return set()
+    found = set()
+    for p in folder.iterdir():
+        m = _EPISODE_RE.match(p.name)
+        if m:
+            found.add(int(m.group(1)))
+    return found
+
+
+def _write_file(path: Path, index: int, cars: list, state: dict, attrs: dict) -> None:
+    with h5py.File(path, "w") as f:
+        f.attrs["schema_version"] = schema.SCHEMA_VERSION
+        f.attrs["episode_index"] = int(index)
+        f.attrs["num_cars"] = len(cars)
+        f.attrs["num_frames"] = int(state["time_s"].shape[0])
+        f.attrs["frame_rate_hz"] = schema.FRAME_RATE_HZ
+        f.attrs["mode_codes"] = json.dumps(schema.MODE_CODES)
+        for key, value in attrs.items():
+            if key in schema.JSON_ATTRS or isinstance(value, dict | list | tuple):
+                f.attrs[f"{key}_json"] = json.dumps(value, default=_json_default, sort_keys=True)
+            else:
+                f.attrs[key] = value
+        for c, columns in enumerate(cars):
+            group = f.create_group(schema.car_group(c))
+            for col in schema.CAR_COLUMNS:
+                data = columns[col.name]
+                if col.name == "images":
+                    # One chunk per frame: loading any frame range decompresses only it.
+                    ds = group.create_dataset(
+                        col.name, data=data, chunks=(1, *data.shape[1:]),
+                        compression=schema.IMAGE_COMPRESSION,
+                        compression_opts=schema.IMAGE_COMPRESSION_LEVEL,
+                    )
+                else:
+                    ds = group.create_dataset(col.name, data=data)
+                ds.attrs["unit"] = col.unit
+                if col.name == "mode":
+                    ds.attrs["mode_codes"] = json.dumps(schema.MODE_CODES)
+        sgroup = f.create_group("state")
+        for col in schema.STATE_COLUMNS:
+            sgroup.create_dataset(col.name, data=state[col.name]).attrs["unit"] = col.unit
+
+
+def write_episode(dataset_dir, index: int, cars: list[dict[str, np.ndarray]],
+                  state: dict[str, np.ndarray], attrs: dict, *, overwrite: bool = False) -> Path:
+    """Validate and atomically write one episode; returns its final path.
+
+    cars: one dict of columns per car (schema.CAR_COLUMNS), all with the same T.
+    state: scene columns (schema.STATE_COLUMNS).
+    attrs: at least seed (int), plan_item (str), config (dict), fisheye (dict).
+    Raises ValueError naming the offending column before anything is written,
+    FileExistsError if the episode exists and not `overwrite`.
+    """
+    if int(index) < 0:
+        raise ValueError(f"episode index must be >= 0, got {index}")
+    schema.validate_episode(cars, state, attrs)
+    read_meta(dataset_dir)  # init_dataset must have run: every episode belongs to a described dataset
+    final = episode_path(dataset_dir, index)
+    if final.exists() and not overwrite:
+        raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=final.parent, prefix=f"{TMP_PREFIX}{final.name}.")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        _write_file(tmp, index, cars, state, attrs)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(final.parent)
+    return final
