@@ -1,0 +1,238 @@
+"""Geometry of the two-lane rectangular circuit, as pure functions.
+
+The centre line is a rounded rectangle: the Minkowski sum of a core rectangle
+(`straight_x_m` by `straight_y_m`, centred on the origin) and a disc of radius
+`corner_radius_m`. Cars drive counter-clockwise. Arc length `s` starts at the
+middle of the bottom straight (x = 0, y < 0) and grows in the driving direction.
+
+Track coordinates of a point:
+  s        arc length of the nearest centre-line point, metres, in [0, length)
+  d        signed lateral offset from the centre line, metres, positive to the
+           left of the driving direction (towards the infield)
+Lanes: `LANE_INNER` (left of the centre line, d > 0) and `LANE_OUTER` (d < 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+LANE_INNER = 0
+LANE_OUTER = 1
+LANES = (LANE_INNER, LANE_OUTER)
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Dimensions of the circuit. Defaults fit a sports hall, as the paper's indoor track."""
+
+    straight_x_m: float = 16.0  # length of the long (bottom/top) straights
+    straight_y_m: float = 7.0  # length of the short (left/right) straights
+    corner_radius_m: float = 3.0  # radius of the centre line in the corners
+    lane_width_m: float = 0.9  # one lane; a 0.28 m car leaves room to pass
+    line_width_m: float = 0.05  # painted lines (edges solid, centre dashed)
+    dash_length_m: float = 0.6  # centre-line dash and gap length
+    margin_m: float = 2.5  # off-track floor beyond the outer edge
+
+    def __post_init__(self):
+        if min(self.straight_x_m, self.straight_y_m) < 0:
+            raise ValueError("straight lengths must be >= 0")
+        if self.corner_radius_m <= self.lane_width_m:
+            raise ValueError(
+                f"corner_radius_m ({self.corner_radius_m}) must exceed lane_width_m "
+                f"({self.lane_width_m}) so the inner edge keeps a positive radius"
+            )
+        if self.lane_width_m <= 0 or self.line_width_m <= 0:
+            raise ValueError("lane_width_m and line_width_m must be > 0")
+
+    @property
+    def half_width_m(self) -> float:
+        """Distance from the centre line to either track edge."""
+        return self.lane_width_m
+
+    @property
+    def length_m(self) -> float:
+        """Centre-line lap length."""
+        return 2 * (self.straight_x_m + self.straight_y_m) + 2 * np.pi * self.corner_radius_m
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def lane_center_offset(track: TrackConfig, lane: int) -> float:
+    """Lateral offset (m) of a lane's centre line."""
+    if lane not in LANES:
+        raise ValueError(f"lane must be one of {LANES} (LANE_INNER, LANE_OUTER), got {lane!r}")
+    return 0.5 * track.lane_width_m if lane == LANE_INNER else -0.5 * track.lane_width_m
+
+
+def _segments(track: TrackConfig):
+    """The 8 pieces of the centre line in driving order, as (kind, length, data).
+
+    Straights carry (start point, direction); arcs carry (centre, start angle).
+    The lap starts half-way along the bottom straight, so the first and last
+    pieces are the two halves of it.
+    """
+    a, b, r = track.straight_x_m / 2, track.straight_y_m / 2, track.corner_radius_m
+    quarter = 0.5 * np.pi * r
+    return [
+        ("line", a, ((0.0, -b - r), (1.0, 0.0))),
+        ("arc", quarter, ((a, -b), -0.5 * np.pi)),
+        ("line", 2 * b, ((a + r, -b), (0.0, 1.0))),
+        ("arc", quarter, ((a, b), 0.0)),
+        ("line", 2 * a, ((a, b + r), (-1.0, 0.0))),
+        ("arc", quarter, ((-a, b), 0.5 * np.pi)),
+        ("line", 2 * b, ((-a - r, b), (0.0, -1.0))),
+        ("arc", quarter, ((-a, -b), np.pi)),
+        ("line", a, ((-a, -b - r), (1.0, 0.0))),
+    ]
+
+
+def centerline(track: TrackConfig, s, d=0.0):
+    """Point at arc length `s` (m) and lateral offset `d` (m).
+
+    Returns (x, y, heading, curvature) arrays, where heading (rad) is the driving
+    direction and curvature (1/m) is that of the offset path (1 / (R - d) in the
+    corners, 0 on straights). `s` wraps around the lap.
+    """
+    s = np.mod(np.asarray(s, dtype=float), track.length_m)
+    d = np.broadcast_to(np.asarray(d, dtype=float), s.shape)
+    x, y, heading, curvature = (np.zeros(s.shape) for _ in range(4))
+    start = 0.0
+    r = track.corner_radius_m
+    for kind, length, data in _segments(track):
+        mask = (s >= start) & (s < start + length + (1e-12 if kind == "line" else 0.0))
+        local = s[mask] - start
+        if kind == "line":
+            (px, py), (ux, uy) = data
+            hx, hy = px + ux * local, py + uy * local
+            h = np.full(local.shape, np.arctan2(uy, ux))
+            k = np.zeros(local.shape)
+        else:
+            (cx, cy), angle0 = data
+            angle = angle0 + local / r
+            hx, hy = cx + r * np.cos(angle), cy + r * np.sin(angle)
+            h = angle + 0.5 * np.pi
+            k = 1.0 / (r - d[mask])
+        # Left normal of the driving direction.
+        nx, ny = -np.sin(h), np.cos(h)
+        x[mask], y[mask] = hx + nx * d[mask], hy + ny * d[mask]
+        heading[mask], curvature[mask] = wrap_angle(h), k
+        start += length
+    return x, y, heading, curvature
+
+
+def project(track: TrackConfig, x, y):
+    """Track coordinates (s, d) of world points (m): the nearest centre-line point.
+
+    Exact: each of the nine pieces of the centre line (straights and quarter
+    arcs) is projected onto in closed form and the nearest one wins.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    r = track.corner_radius_m
+    best_dist = np.full(x.shape, np.inf)
+    best_s, best_d = np.zeros(x.shape), np.zeros(x.shape)
+    start = 0.0
+    for kind, length, data in _segments(track):
+        if kind == "line":
+            (px, py), (ux, uy) = data
+            along = np.clip((x - px) * ux + (y - py) * uy, 0.0, length)
+            lateral = -(x - px) * uy + (y - py) * ux  # left of the direction is positive
+            dist = np.hypot((x - px) - along * ux, (y - py) - along * uy)
+        else:
+            (cx, cy), angle0 = data
+            rel = wrap_angle(np.arctan2(y - cy, x - cx) - angle0)
+            sweep = np.clip(rel, 0.0, 0.5 * np.pi)
+            along = r * sweep
+            qx, qy = cx + r * np.cos(angle0 + sweep), cy + r * np.sin(angle0 + sweep)
+            dist = np.hypot(x - qx, y - qy)
+            lateral = r - np.hypot(x - cx, y - cy)
+        better = dist < best_dist
+        best_dist = np.where(better, dist, best_dist)
+        best_s = np.where(better, start + along, best_s)
+        best_d = np.where(better, lateral, best_d)
+        start += length
+    return np.mod(best_s, track.length_m), best_d
+
+
+def track_coordinates(track: TrackConfig, x, y, yaw):
+    """(s, d, heading_error, curvature) of poses; heading error in (-pi, pi]."""
+    s, d = project(track, x, y)
+    _, _, heading, curvature = centerline(track, s, d)
+    return s, d, wrap_angle(np.asarray(yaw, dtype=float) - heading), curvature
+
+
+def wrap_angle(angle):
+    """Wrap angles (rad) to (-pi, pi]."""
+    angle = np.asarray(angle, dtype=float)
+    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
+
+
+def progress_delta(track: TrackConfig, s_prev, s_now):
+    """Signed arc length travelled between two projections, safe across the lap wrap.
+
+    Positive forward, negative backwards; assumes less than half a lap per call.
+    """
+    half = 0.5 * track.length_m
+    return np.mod(np.asarray(s_now) - np.asarray(s_prev) + half, track.length_m) - half
+
+
+def gap_ahead(track: TrackConfig, s_from, s_to):
+    """Arc length (m) from `s_from` forward to `s_to`, in [0, length)."""
+    return np.mod(np.asarray(s_to) - np.asarray(s_from), track.length_m)
+
+
+def in_lane(track: TrackConfig, d, lane: int, car_half_width_m: float = 0.0):
+    """True where a car centred at offset `d` lies wholly inside `lane`."""
+    centre = lane_center_offset(track, lane)
+    return np.abs(np.asarray(d) - centre) <= 0.5 * track.lane_width_m - car_half_width_m
+
+
+def on_track(track: TrackConfig, d, car_half_width_m: float = 0.0):
+    """True where a car centred at offset `d` has some part on the track surface."""
+    return np.abs(np.asarray(d)) <= track.half_width_m + car_half_width_m
+
+
+def segment_kind(track: TrackConfig, s):
+    """'straight' or 'corner' for arc lengths `s` (vectorised, returns an array of str)."""
+    _, _, _, k = centerline(track, s)
+    return np.where(k > 0, "corner", "straight")
+
+
+def straight_midpoints(track: TrackConfig) -> dict[str, float]:
+    """Arc length of the middle of each straight, keyed by name."""
+    starts = _cumulative_starts(track)
+    return {
+        "bottom": 0.0,
+        "right": starts[2] + track.straight_y_m / 2,
+        "top": starts[4] + track.straight_x_m / 2,
+        "left": starts[6] + track.straight_y_m / 2,
+    }
+
+
+def corner_midpoints(track: TrackConfig) -> dict[str, float]:
+    """Arc length of the apex (middle) of each corner, keyed by name."""
+    starts = _cumulative_starts(track)
+    q = 0.25 * np.pi * track.corner_radius_m
+    return {
+        "bottom_right": starts[1] + q,
+        "top_right": starts[3] + q,
+        "top_left": starts[5] + q,
+        "bottom_left": starts[7] + q,
+    }
+
+
+def corner_entries(track: TrackConfig) -> np.ndarray:
+    """Arc length where each corner begins, in driving order."""
+    starts = _cumulative_starts(track)
+    return np.array([starts[1], starts[3], starts[5], starts[7]])
+
+
+def _cumulative_starts(track: TrackConfig) -> list[float]:
+    starts, total = [], 0.0
+    for _, length, _ in _segments(track):
+        starts.append(total)
+        total += length
+    return starts
