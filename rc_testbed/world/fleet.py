@@ -1,0 +1,101 @@
+"""A thin stateful shell over a compiled scene: apply commands, read car states.
+
+Everything here reads or writes `MjData`; the geometry it uses lives in the
+pure modules (track.py, commands.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from rc_testbed.world import names
+from rc_testbed.world.commands import DriveTrainConfig, command_to_ctrl, validate_command
+from rc_testbed.world.scene import CarHandles, car_forward_speed, car_handles, car_pose, count_cars
+from rc_testbed.world.track import TrackConfig, track_coordinates
+
+# Half the car's footprint width (tyre outer edges at 0.13 + 0.0225 m).
+CAR_HALF_WIDTH_M = 0.15
+CAR_HALF_LENGTH_M = 0.24
+
+
+@dataclass(frozen=True)
+class CarState:
+    """One car's state in world and track coordinates (SI units)."""
+
+    index: int
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    speed_mps: float  # along the heading; negative when reversing
+    yaw_rate_rad_s: float
+    s_m: float  # arc length of the nearest centre-line point
+    lateral_m: float  # signed offset from the centre line, positive to the left
+    heading_error_rad: float
+    curvature_1pm: float  # of the path at this offset (0 on straights)
+
+
+class Fleet:
+    """The cars of one scene: command them and read their states."""
+
+    def __init__(self, model: mujoco.MjModel, track: TrackConfig, drive: DriveTrainConfig | None = None):
+        self.model = model
+        self.track = track
+        self.n_cars = count_cars(model)
+        if self.n_cars == 0:
+            raise ValueError("model has no cars (no body named 'car0/chassis')")
+        self.handles: list[CarHandles] = [car_handles(model, i) for i in range(self.n_cars)]
+        self.drive = [drive or DriveTrainConfig() for _ in range(self.n_cars)]
+        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.FLOOR_GEOM)
+        self._geom_owner = np.full(model.ngeom, -1, dtype=int)
+        for h in self.handles:
+            self._geom_owner[list(h.geom_ids)] = h.index
+
+    def apply(self, data: mujoco.MjData, index: int, steering, throttle) -> tuple[float, float]:
+        """Validate, clip and apply a normalised command to car `index`; returns what was applied."""
+        steering, throttle = validate_command(steering, throttle, car=f"car{index}")
+        data.ctrl[list(self.handles[index].actuator_ids)] = command_to_ctrl(steering, throttle, self.drive[index])
+        return steering, throttle
+
+    def state(self, data: mujoco.MjData, index: int) -> CarState:
+        h = self.handles[index]
+        x, y, yaw = car_pose(data, h)
+        s, d, heading_error, curvature = track_coordinates(self.track, x, y, yaw)
+        return CarState(
+            index=index,
+            x_m=x,
+            y_m=y,
+            yaw_rad=yaw,
+            speed_mps=car_forward_speed(data, h),
+            # Free-joint angular velocity is in the body frame; z is yaw rate on flat ground.
+            yaw_rate_rad_s=float(data.qvel[h.qvel_adr + 5]),
+            s_m=float(s),
+            lateral_m=float(d),
+            heading_error_rad=float(heading_error),
+            curvature_1pm=float(curvature),
+        )
+
+    def states(self, data: mujoco.MjData) -> list[CarState]:
+        return [self.state(data, i) for i in range(self.n_cars)]
+
+    def contacts(self, data: mujoco.MjData) -> list[tuple[int, int]]:
+        """Pairs (car, other) in contact now; other is another car's index or -2 for a non-floor object."""
+        pairs = set()
+        for k in range(data.ncon):
+            g1, g2 = data.contact.geom1[k], data.contact.geom2[k]
+            if self._floor in (g1, g2):
+                continue
+            a, b = self._geom_owner[g1], self._geom_owner[g2]
+            if a >= 0 and b >= 0 and a != b:
+                pairs.add((min(a, b), max(a, b)))
+            elif a >= 0 and b < 0:
+                pairs.add((a, -2))
+            elif b >= 0 and a < 0:
+                pairs.add((b, -2))
+        return sorted(pairs)
+
+    def in_collision(self, data: mujoco.MjData, index: int) -> bool:
+        """Whether car `index` touches another car or an obstacle (anything but the floor)."""
+        return any(index in pair for pair in self.contacts(data))
