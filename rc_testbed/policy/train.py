@@ -1,0 +1,196 @@
+"""Behavioural-cloning training: one flat loop, checkpoints that carry their config.
+
+    metrics = train(TrainConfig(policy=preset("cnn3d")), "data/run1", "runs/cnn3d")
+
+writes into out_dir:
+    config.json      the TrainConfig (with its PolicyConfig) and the data source
+    checkpoint.pt    after every finished epoch: weights, optimizer, epoch, history
+    best.pt          the weights of the epoch with the lowest validation loss
+    metrics.json     held-out r2_steering / r2_throttle (final weights) and per-epoch losses
+    loss.png         training and validation loss per epoch
+
+Resuming (`resume=True`) continues after the last finished epoch and ends with the
+same weights as an uninterrupted run on the CPU: the schedule is a pure function of
+the step, and every epoch reseeds its shuffle, augmentation and dropout from
+(seed, epoch). Ctrl-C leaves the last finished epoch's checkpoint in place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from rc_testbed.policy.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from rc_testbed.policy.config import PolicyConfig, TrainConfig
+from rc_testbed.policy.loader import GateViolation, WindowLoader
+from rc_testbed.policy.metrics import regression_report
+from rc_testbed.policy.models import build, policy_loss
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("--device cuda requested but torch sees no CUDA device")
+    return torch.device(device)
+
+
+def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Seeded split of episode indices into (train, validation); at least one on each side."""
+    episodes = sorted(int(e) for e in episodes)
+    if len(episodes) < 2:
+        raise ValueError(f"need at least 2 episodes to hold one out for validation, got {len(episodes)}")
+    n_val = min(len(episodes) - 1, max(1, round(val_fraction * len(episodes))))
+    perm = np.random.default_rng(seed).permutation(len(episodes))
+    val = sorted(episodes[i] for i in perm[:n_val])
+    return [e for e in episodes if e not in val], val
+
+
+def load_data(data, input_size: int):
+    """A dataset at the model's input size: `data` is a directory or an already opened dataset."""
+    if isinstance(data, (str, Path)):
+        from rc_testbed.data import open_dataset
+        return open_dataset(data, image_size=input_size)
+    if data.images.shape[1:3] != (input_size, input_size):
+        raise ValueError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
+                         "open it with image_size=input_size")
+    return data
+
+
+def lr_at(step: int, total_steps: int, peak: float, warmup_frac: float) -> float:
+    """One-cycle learning rate: linear warm-up to `peak`, cosine decay to peak / 100."""
+    warmup = int(warmup_frac * total_steps)
+    if step < warmup:
+        return peak * (step + 1) / warmup
+    progress = (step - warmup) / max(1, total_steps - warmup)
+    return peak * (0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+@torch.inference_mode()
+def predict(model, loader: WindowLoader, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
+    """(predictions, labels), both float32 (N, 2), in the loader's order."""
+    model.eval()
+    preds, labels = [], []
+    for pixels, y in loader.epoch(0):
+        preds.append(model(pixels.to(device)).float().cpu())
+        labels.append(y)
+    return torch.cat(preds).numpy(), torch.cat(labels).numpy()
+
+
+def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
+          resume: bool = False, verbose: bool = True, on_epoch_end=None) -> dict:
+    """Train one policy; returns the metrics written to out_dir/metrics.json.
+
+    data: dataset directory (opened at the model's input size) or an opened dataset.
+    on_epoch_end(epoch, record): optional callback after each saved epoch.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dev = resolve_device(device)
+    if config.num_threads:
+        torch.set_num_threads(config.num_threads)
+    pcfg: PolicyConfig = config.policy
+    ds = load_data(data, pcfg.input_size)
+
+    # Split by episode; labels come from gated frames only (earlier frames may be inputs).
+    train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed)
+    ends = {name: ds.windows(pcfg.n_frames, pcfg.frame_stride, gated_only=True, episodes=eps)
+            for name, eps in (("train", train_eps), ("val", val_eps))}
+    for name, idx in ends.items():
+        if not ds.gate[idx].all():
+            raise GateViolation(f"dataset returned ungated {name} windows")
+    train_loader = WindowLoader(ds, ends["train"], pcfg.n_frames, pcfg.frame_stride, config.batch_size,
+                                shuffle=True, augment=config.augment, shift_px=config.shift_px, seed=config.seed)
+    val_loader = WindowLoader(ds, ends["val"], pcfg.n_frames, pcfg.frame_stride, 256)
+
+    torch.manual_seed(config.seed)
+    model = build(pcfg).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    history = {"train_loss": [], "val_loss": [], "val_r2_steering": [], "val_r2_throttle": [], "lr": []}
+    start_epoch, best_val = 0, float("inf")
+    if resume and (out / "checkpoint.pt").exists():
+        ckpt = load_checkpoint(out / "checkpoint.pt")
+        if ckpt["train_config"] != config.to_dict():
+            raise ValueError(f"--resume: {out / 'checkpoint.pt'} was made with another config:\n"
+                             f"  saved {ckpt['train_config']}\n  now   {config.to_dict()}")
+        load_weights(model, ckpt, source=str(out / "checkpoint.pt"))
+        opt.load_state_dict(ckpt["optimizer"])
+        start_epoch, best_val, history = ckpt["epoch"], ckpt["extra"]["best_val"], ckpt["extra"]["history"]
+    (out / "config.json").write_text(json.dumps(
+        {"train": config.to_dict(), "data": str(data) if isinstance(data, (str, Path)) else type(data).__name__,
+         "train_episodes": train_eps, "val_episodes": val_eps}, indent=2))
+
+    amp = dev.type == "cuda"  # bf16 autocast on CUDA only; the CPU path stays float32 and deterministic
+    total_steps = config.epochs * len(train_loader)
+    for epoch in range(start_epoch, config.epochs):
+        torch.manual_seed(config.seed * 100_003 + epoch)  # dropout of this epoch, independent of resumes
+        model.train()
+        running, seen = 0.0, 0
+        bar = tqdm(train_loader.epoch(epoch), total=len(train_loader), desc=f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}",
+                   disable=not verbose, file=sys.stderr, leave=False)
+        for i, (pixels, labels) in enumerate(bar):
+            lr = lr_at(epoch * len(train_loader) + i, total_steps, config.lr, config.warmup_frac)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            pixels, labels = pixels.to(dev, non_blocking=True), labels.to(dev, non_blocking=True)
+            with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=amp):
+                pred = model(pixels)
+            loss, parts = policy_loss(pred, labels)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            running += loss.item() * len(labels)
+            seen += len(labels)
+            bar.set_postfix(loss=f"{running / seen:.4f}", steer=f"{parts['steering'].item():.4f}")
+        pred, target = predict(model, val_loader, dev)
+        report = regression_report(target, pred)
+        val_loss = report["mse_steering"] + report["mse_throttle"]
+        for key, value in (("train_loss", running / seen), ("val_loss", val_loss), ("lr", lr),
+                           ("val_r2_steering", report["r2_steering"]), ("val_r2_throttle", report["r2_throttle"])):
+            history[key].append(float(value))
+        if verbose:
+            print(f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}: train {running / seen:.4f}  val {val_loss:.4f}  "
+                  f"R2 steer {report['r2_steering']:.3f} throttle {report['r2_throttle']:.3f}", file=sys.stderr)
+        improved = val_loss < best_val
+        best_val = min(best_val, val_loss)
+        extra = {"best_val": best_val, "history": history}
+        if improved:
+            save_checkpoint(out / "best.pt", model, train_config=config, epoch=epoch + 1, extra=extra)
+        save_checkpoint(out / "checkpoint.pt", model, train_config=config, epoch=epoch + 1, optimizer=opt, extra=extra)
+        if on_epoch_end is not None:
+            on_epoch_end(epoch, history)
+
+    pred, target = predict(model, val_loader, dev)
+    metrics = {"arch": pcfg.arch, "epochs": config.epochs, **regression_report(target, pred),
+               "best_val_loss": best_val, "best_epoch": int(np.argmin(history["val_loss"])) + 1,
+               "train_windows": int(len(ends["train"])), "val_windows": int(len(ends["val"])),
+               "train_episodes": train_eps, "val_episodes": val_eps, "history": history}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    plot_losses(history, out / "loss.png", title=f"{pcfg.arch}: MSE steering + throttle")
+    return metrics
+
+
+def plot_losses(history: dict, path: Path, title: str = "") -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
+    epochs = np.arange(1, len(history["train_loss"]) + 1)
+    ax.plot(epochs, history["train_loss"], "o-", label="train (augmented)")
+    ax.plot(epochs, history["val_loss"], "s-", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss")
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
