@@ -68,7 +68,7 @@ CAR_COLUMNS: tuple[Column, ...] = (
     Column("images", "uint8", ("T", "H", "W", 3), "RGB 0-255",
            "fisheye camera frame, gzip-compressed, one chunk per frame", finite=False),
     Column("steering", "float32", ("T",), "unit-free [-1, 1]",
-           "label: the expert's clean intended steering (+1 = full left)", label=True),
+           "label: the expert's clean intended steering command (sign as in the world's command mapping)", label=True),
     Column("throttle", "float32", ("T",), "unit-free [-1, 1]",
            "label: the expert's clean intended throttle (+1 = full forward)", label=True),
     Column("executed_steering", "float32", ("T",), "unit-free [-1, 1]",
@@ -87,7 +87,7 @@ CAR_COLUMNS: tuple[Column, ...] = (
     Column("pose", "float32", ("T", 3), "m, m, rad",
            "x_m, y_m, yaw_rad in the world frame"),
     Column("track", "float32", ("T", 3), "m, m, rad",
-           "progress_m along the centre line, lateral_offset_m (+ left), heading_error_rad"),
+           "progress_m along the centre line, lateral_offset_m from the centre line, heading_error_rad (signs as in the track geometry)"),
 )
 
 STATE_COLUMNS: tuple[Column, ...] = (
