@@ -1,0 +1,87 @@
+"""Closed-loop driving with a trained policy: the frame queue lives here, not in the network.
+
+    policy = DrivingPolicy.from_checkpoint("runs/cnn3d/best.pt")
+    policy.reset()                         # at every episode start
+    steering, throttle = policy.act(frame) # frame: uint8 (160, 160, 3), once per dataset frame
+
+`act` must be called once per dataset frame period (25 Hz in the paper's data),
+because `frame_stride` counts dataset frames. At the first call after `reset` the
+queue is filled with copies of that first frame, so the first command comes at
+once rather than after `span` frames.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from rc_testbed.policy.checkpoint import load_model
+from rc_testbed.policy.config import PolicyConfig
+
+
+def resize_frame(image: np.ndarray, size: int) -> np.ndarray:
+    """uint8 (H, W, 3) -> uint8 (size, size, 3) with cv2.INTER_AREA (the data reader's filter)."""
+    if image.shape[:2] == (size, size):
+        return image
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+
+
+class DrivingPolicy:
+    """A stateless network plus the queue of the last `span` preprocessed frames."""
+
+    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu", num_threads: int | None = None):
+        if num_threads:
+            torch.set_num_threads(num_threads)
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.config: PolicyConfig = model.config
+        self._queue: deque[np.ndarray] = deque(maxlen=self.config.span)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
+                        num_threads: int | None = None) -> "DrivingPolicy":
+        """Load a checkpoint written by `rc_testbed.policy.train` (weights_only=True)."""
+        model, _ = load_model(path, device=device)
+        return cls(model, device=device, num_threads=num_threads)
+
+    @property
+    def n_frames(self) -> int:
+        return self.config.n_frames
+
+    @property
+    def frame_stride(self) -> int:
+        return self.config.frame_stride
+
+    def reset(self) -> None:
+        """Forget all frames (call at every episode start)."""
+        self._queue.clear()
+
+    def frame_stack(self) -> np.ndarray:
+        """uint8 (n_frames, S, S, 3): what the network would see now, oldest first."""
+        if not self._queue:
+            raise RuntimeError("no frame yet: call act() first")
+        span, stride = self.config.span, self.config.frame_stride
+        return np.stack([self._queue[i] for i in range(0, span, stride)])
+
+    def observe(self, image: np.ndarray) -> None:
+        """Push one camera frame (uint8 (H, W, 3)) into the queue without acting."""
+        image = np.asarray(image)
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"expected a uint8 (H, W, 3) camera frame, got {image.dtype} {image.shape}")
+        frame = resize_frame(image, self.config.input_size)
+        if not self._queue:
+            self._queue.extend([frame] * self.config.span)
+        else:
+            self._queue.append(frame)
+
+    @torch.inference_mode()
+    def act(self, image: np.ndarray) -> np.ndarray:
+        """One control step: frame uint8 (H, W, 3) -> float32 (2,) [steering, throttle] in [-1, 1]."""
+        self.observe(image)
+        pixels = torch.from_numpy(self.frame_stack())[None].to(self.device)  # (1, T, S, S, 3) uint8
+        out = self.model(pixels)[0].float().cpu().numpy()
+        return np.clip(out, -1.0, 1.0).astype(np.float32)
