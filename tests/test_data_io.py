@@ -218,3 +218,14 @@ def test_summary_cli(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli_main(["summary", str(tmp_path / "missing")]) == 1
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_synthetic_images_encode_labels(tmp_path):
+    # The trainer's tests rely on this: labels are recoverable from pixels alone.
+    make_synthetic_dataset(tmp_path, episodes=1, frames=40, image_size=32, seed=5)
+    ds = open_dataset(tmp_path)
+    column = ds.images.mean(axis=(1, 3))                  # (N, W) mean brightness per column
+    bar_x = column.argmax(axis=1)
+    brightness = ds.images.max(axis=(1, 2, 3)).astype(float)
+    assert np.corrcoef(bar_x, ds.labels[:, 0])[0, 1] > 0.99
+    assert np.corrcoef(brightness, ds.labels[:, 1])[0, 1] > 0.99

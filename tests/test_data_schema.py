@@ -73,7 +73,7 @@ def test_bad_state_and_attrs(episode):
         schema.validate_episode(cars, state, attrs)
     cars, state, attrs = synthetic_episode(np.random.default_rng(0), 0, 20, 16)
     for key, value, match in [("plan_item", None, "plan_item"), ("config", "x", "config"),
-                              ("seed", 1.5, "seed"), ("schema_version", 3, "set by the writer")]:
+                              ("seed", 1.5, "seed"), ("schema_version", 3, "set by the writer"), ("extra", object(), "extra")]:
         bad = dict(attrs)
         if value is None:
             del bad[key]

@@ -193,6 +193,9 @@ def validate_attrs(attrs: dict) -> None:
             raise ValueError(f"episode attrs: {key!r} must be a dict (stored as JSON)")
     if not isinstance(attrs["plan_item"], str) or not attrs["plan_item"]:
         raise ValueError("episode attrs: 'plan_item' must be a non-empty string")
+    for key, value in attrs.items():
+        if not isinstance(value, str | int | float | bool | np.generic | dict | list | tuple):
+            raise ValueError(f"episode attrs: {key!r} has type {type(value).__name__}; use str, number, dict or list")
     seed = attrs["seed"]
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
         raise ValueError(f"episode attrs: 'seed' must be an int, got {seed!r}")
