@@ -1,0 +1,188 @@
+"""FisheyeRenderer: fisheye images at named cameras of any MjModel, headless (EGL).
+
+Per frame: one mjv_updateScene, then for every face of every mount the scene's
+OpenGL camera is pointed along that face and mjr_render draws into the face's
+viewport of one offscreen buffer; one mjr_readPixels reads the whole atlas back,
+and one cv2.remap through precomputed tables resamples it into all fisheye
+images. On llvmpipe the per-call overhead and the readback dominate small
+images, so batching every face of every mount into one buffer is what keeps a
+185 deg fisheye near the cost of a single pinhole frame (see rc_testbed.bench.fisheye).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import mujoco
+import numpy as np
+
+from rc_testbed import gl
+from rc_testbed.fisheye import cube
+from rc_testbed.fisheye.lens import FisheyeLens
+
+
+def camera_names(model: mujoco.MjModel) -> list[str]:
+    """Names of every camera in `model` (unnamed ones as '#<id>')."""
+    names = []
+    for i in range(model.ncam):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i)
+        names.append(name if name else f"#{i}")
+    return names
+
+
+def resolve_mounts(model: mujoco.MjModel, mounts: Sequence[str]) -> list[int]:
+    """Camera ids of `mounts`; ValueError naming the model's cameras if one is unknown."""
+    if isinstance(mounts, str):
+        mounts = [mounts]
+    if not mounts:
+        raise ValueError("mounts must name at least one camera")
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) for name in mounts]
+    unknown = [name for name, i in zip(mounts, ids) if i < 0]
+    if unknown:
+        raise ValueError(f"unknown camera(s) {unknown}; the model's cameras are {camera_names(model)}")
+    return ids
+
+
+class FisheyeRenderer:
+    """Renders a fisheye image at each mount camera; `render(data)` -> uint8 (M, size, size, 3).
+
+    The mount camera's frame is the lens frame (looking along its -z, +y up);
+    its fovy is ignored. The model is not modified: quality settings go to the
+    renderer's own scene and GL context. Use as a context manager or call close().
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        mounts: Sequence[str],
+        lens: FisheyeLens | None = None,
+        quality: str = "fast",
+        face_px: int | None = None,
+        max_geom: int = 10000,
+    ) -> None:
+        self._gl_context = None
+        self._mjr_context = None
+        self.model = model
+        self.mounts = [mounts] if isinstance(mounts, str) else list(mounts)
+        self._cam_ids = resolve_mounts(model, self.mounts)
+        self.lens = lens if lens is not None else FisheyeLens()
+        self.quality = gl.get_quality(quality)
+        self.face_px = int(face_px) if face_px else cube.default_face_px(self.lens)
+
+        faces = cube.make_faces(self.lens, self.face_px)
+        n = len(self._cam_ids)
+        self._viewports, self._atlas_w, self._atlas_h = cube.layout(faces, n)
+        map_x, map_y = cube.lookup_tables(self.lens, self._viewports, n)
+        # Fixed-point tables make remap about twice as fast as float ones.
+        self._map1, self._map2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
+        self._atlas = np.empty((self._atlas_h, self._atlas_w, 3), np.uint8)
+        self._rects = [mujoco.MjrRect(vp.x, vp.y, vp.face.width_px, vp.face.height_px) for vp in self._viewports]
+        self._atlas_rect = mujoco.MjrRect(0, 0, self._atlas_w, self._atlas_h)
+        # Face orientations per viewport, in the mount frame: (V, 2, 3) [forward, up].
+        self._face_axes = np.array([[vp.face.forward, vp.face.up] for vp in self._viewports])
+
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        gl.apply_scene_quality(self._scene, self.quality)
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = self._cam_ids[0]
+
+        self._gl_context = gl.create_context(self._atlas_w, self._atlas_h)
+        self._mjr_context = self._make_mjr_context(model)
+
+    def _make_mjr_context(self, model: mujoco.MjModel) -> mujoco.MjrContext:
+        # MjrContext reads MSAA and shadow-map sizes from the model; set them for
+        # the context's creation only, so the caller's model stays as it was.
+        quality = model.vis.quality
+        saved = (quality.offsamples, quality.shadowsize)
+        try:
+            quality.offsamples = self.quality.offsamples
+            quality.shadowsize = self.quality.shadowsize_px
+            con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        finally:
+            quality.offsamples, quality.shadowsize = saved
+        # The model's offscreen buffer (visual/global offwidth, offheight) may be
+        # smaller than the atlas; grow this context's copy rather than fail.
+        if con.offWidth < self._atlas_w or con.offHeight < self._atlas_h:
+            mujoco.mjr_resizeOffscreen(max(con.offWidth, self._atlas_w), max(con.offHeight, self._atlas_h), con)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        if con.offWidth < self._atlas_w or con.offHeight < self._atlas_h:
+            raise RuntimeError(
+                f"offscreen buffer is {con.offWidth}x{con.offHeight} px but the fisheye atlas needs "
+                f"{self._atlas_w}x{self._atlas_h}; set <visual><global offwidth='{self._atlas_w}' "
+                f"offheight='{self._atlas_h}'/></visual> in the model or use fewer mounts"
+            )
+        return con
+
+    @property
+    def atlas_shape(self) -> tuple[int, int]:
+        """(height, width) px of the offscreen atlas holding every face."""
+        return self._atlas_h, self._atlas_w
+
+    def intrinsics(self) -> dict:
+        return self.lens.intrinsics()
+
+    def render_atlas(self, data: mujoco.MjData) -> np.ndarray:
+        """Draw every face of every mount and read the atlas back, (H, W, 3) uint8, bottom row first."""
+        if self._mjr_context is None:
+            raise RuntimeError("FisheyeRenderer.render() called after close(); create a new renderer")
+        self._gl_context.make_current()
+        model, scene = self.model, self._scene
+        mujoco.mjv_updateScene(model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, scene)
+        extent = model.stat.extent
+        near = float(model.vis.map.znear * extent)
+        far = float(model.vis.map.zfar * extent)
+        # World-frame forward/up of every face: mount rotation times face axes.
+        rot = data.cam_xmat[self._cam_ids].reshape(-1, 3, 3)  # (M, 3, 3), columns = camera axes
+        pos = data.cam_xpos[self._cam_ids]
+        gl_cams = (scene.camera[0], scene.camera[1])
+        for vp, rect, axes in zip(self._viewports, self._rects, self._face_axes):
+            f = vp.face
+            fwd, up = rot[vp.mount] @ axes[0], rot[vp.mount] @ axes[1]
+            for c in gl_cams:
+                # Both eyes get the same camera: mjr_render averages them in mono.
+                c.pos[:] = pos[vp.mount]
+                c.forward[:] = fwd
+                c.up[:] = up
+                c.frustum_near = near
+                c.frustum_far = far
+                c.frustum_bottom = f.b0 * near
+                c.frustum_top = f.b1 * near
+                c.frustum_center = 0.5 * (f.a0 + f.a1) * near
+                c.frustum_width = 0.5 * (f.a1 - f.a0) * near
+                c.orthographic = 0
+            mujoco.mjr_render(rect, scene, self._mjr_context)
+        mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
+        return self._atlas
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """Fisheye images of all mounts for `data`: uint8 (len(mounts), size, size, 3), row 0 at the top."""
+        atlas = self.render_atlas(data)
+        out = cv2.remap(atlas, self._map1, self._map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        n = self.lens.size
+        return out.reshape(len(self._cam_ids), n, n, 3)
+
+    def close(self) -> None:
+        """Free the GL resources; render() raises afterwards. Safe to call twice."""
+        if self._mjr_context is not None:
+            if self._gl_context is not None:
+                self._gl_context.make_current()
+            self._mjr_context.free()
+            self._mjr_context = None
+        if self._gl_context is not None:
+            self._gl_context.free()
+            self._gl_context = None
+
+    def __enter__(self) -> "FisheyeRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown may have torn GL down already
+            pass

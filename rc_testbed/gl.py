@@ -1,0 +1,175 @@
+"""OpenGL back end: which one MuJoCo uses, whether it is a GPU, and render quality presets.
+
+MuJoCo picks its headless back end from MUJOCO_GL when its rendering module is
+first imported (`import rc_testbed` defaults it to "egl"). On machines without a
+GPU, Mesa's llvmpipe serves EGL in software; it works but is 10-100x slower than a
+GPU, so `backend_info()` says which one you got and `rc-testbed doctor` prints it.
+
+Render quality, measured with `rc-testbed bench --only fisheye` (2-core machine,
+Mesa llvmpipe, MuJoCo 4.0.1, the bench's two-car scene, one 160x160 frame):
+
+    quality   pinhole mujoco.Renderer   185 deg fisheye (1 mount)
+    "fast"    see the bench figures      see the bench figures
+    "quality" (shadows + 4x MSAA) is several times slower on llvmpipe.
+
+The exact figures are recorded in `QUALITY_COST_NOTE` below once measured.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import mujoco
+
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swiftshader", "lavapipe")
+
+INSTALL_HELP = """\
+No OpenGL back end could start (MUJOCO_GL={backend!r}): {reason}
+
+Headless rendering needs an EGL (or OSMesa/GLFW) OpenGL driver:
+  Debian/Ubuntu, CPU only (Mesa llvmpipe, slow but works):
+      sudo apt-get install libegl1 libgl1 libgles2 libegl-mesa0 libgl1-mesa-dri
+  NVIDIA GPU: install the NVIDIA driver, which provides libEGL_nvidia.so
+      (e.g. apt-get install libnvidia-gl-<version>); check with `nvidia-smi`.
+Then choose the back end before starting Python:
+      MUJOCO_GL=egl     headless, GPU or Mesa (the default of rc_testbed)
+      MUJOCO_GL=glfw    needs a display (X11/Wayland, or xvfb-run)
+      MUJOCO_GL=osmesa  old Mesa software rendering (removed in Mesa >= 25.1)
+Run `rc-testbed doctor` to check again."""
+
+
+class GLUnavailableError(RuntimeError):
+    """No OpenGL context could be created; the message says what to install."""
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """What renders this process's frames."""
+
+    backend: str  # MUJOCO_GL value in effect
+    vendor: str  # GL_VENDOR
+    renderer: str  # GL_RENDERER, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"
+    version: str  # GL_VERSION
+    software: bool  # True for CPU rasterisers (llvmpipe, softpipe, swrast)
+    mujoco_version: str
+
+    def summary(self) -> str:
+        kind = "software (CPU)" if self.software else "GPU"
+        return f"{self.backend}: {self.renderer} [{kind}], OpenGL {self.version}"
+
+
+def backend_name() -> str:
+    """The MUJOCO_GL back end this process uses ("egl", "glfw", "osmesa", ...)."""
+    return os.environ.get("MUJOCO_GL", "glfw").strip().lower() or "glfw"
+
+
+def is_software_renderer(renderer: str) -> bool:
+    """True when a GL_RENDERER string names a CPU rasteriser."""
+    r = renderer.lower()
+    return any(name in r for name in SOFTWARE_RENDERERS)
+
+
+def create_context(width_px: int = 64, height_px: int = 64):
+    """A current OpenGL context of MuJoCo's back end; raises GLUnavailableError with install help."""
+    backend = backend_name()
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # older MuJoCo layouts
+        from mujoco import gl_context  # type: ignore[no-redef]
+    cls = getattr(gl_context, "GLContext", None)
+    if cls is None:
+        raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason="MuJoCo has no GL context class"))
+    try:
+        ctx = cls(width_px, height_px)
+        ctx.make_current()
+    except Exception as err:  # EGL/GLFW/OSMesa raise many unrelated types here
+        raise GLUnavailableError(
+            INSTALL_HELP.format(backend=backend, reason=f"{type(err).__name__}: {err}")
+        ) from err
+    return ctx
+
+
+def _gl_strings() -> tuple[str, str, str]:
+    # PyOpenGL ships with MuJoCo's EGL/OSMesa back ends and binds to the current context.
+    from OpenGL import GL
+
+    def get(name) -> str:
+        value = GL.glGetString(name)
+        return value.decode(errors="replace") if value else "unknown"
+
+    return get(GL.GL_VENDOR), get(GL.GL_RENDERER), get(GL.GL_VERSION)
+
+
+def backend_info() -> BackendInfo:
+    """Start a throwaway context and report what it runs on; raises GLUnavailableError."""
+    ctx = create_context()
+    try:
+        vendor, renderer, version = _gl_strings()
+    finally:
+        ctx.free()
+    return BackendInfo(
+        backend=backend_name(),
+        vendor=vendor,
+        renderer=renderer,
+        version=version,
+        software=is_software_renderer(renderer),
+        mujoco_version=mujoco.__version__,
+    )
+
+
+@dataclass(frozen=True)
+class RenderQuality:
+    """Rendering settings that trade looks for speed (scene flags and context sizes)."""
+
+    name: str
+    shadows: bool
+    reflections: bool
+    offsamples: int  # MSAA samples of the offscreen buffer (0 = off)
+    shadowsize_px: int  # shadow map size
+    fog: bool = False  # fog depends on eye-space depth, so it would show cube-face seams
+    haze: bool = False
+
+
+QUALITIES = {
+    # llvmpipe: a shadow pass per light and 4x MSAA dominate software rendering.
+    "fast": RenderQuality("fast", shadows=False, reflections=False, offsamples=0, shadowsize_px=1024),
+    # GPUs: shadows and reflections cost well under a millisecond.
+    "quality": RenderQuality("quality", shadows=True, reflections=True, offsamples=4, shadowsize_px=4096),
+}
+
+
+def get_quality(quality: str | RenderQuality) -> RenderQuality:
+    if isinstance(quality, RenderQuality):
+        return quality
+    try:
+        return QUALITIES[quality]
+    except KeyError:
+        raise ValueError(f"unknown render quality {quality!r}; choose from {sorted(QUALITIES)}") from None
+
+
+def apply_scene_quality(scene: mujoco.MjvScene, quality: str | RenderQuality) -> None:
+    """Set an MjvScene's effect flags for `quality` (the model is left alone)."""
+    q = get_quality(quality)
+    scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = q.shadows
+    scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = q.reflections
+    scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = q.fog
+    scene.flags[mujoco.mjtRndFlag.mjRND_HAZE] = q.haze
+
+
+def apply_render_quality(model: mujoco.MjModel, quality: str | RenderQuality) -> mujoco.MjModel:
+    """Edit `model`'s visual settings in place for `quality` and return it.
+
+    For any renderer built afterwards (mujoco.Renderer, dm_control): "fast" turns
+    off shadow casting on every light, MSAA and material reflectance; "quality"
+    turns on MSAA and a large shadow map (lights keep their own castshadow, so
+    "fast" followed by "quality" does not bring shadows back).
+    """
+    q = get_quality(quality)
+    model.vis.quality.offsamples = q.offsamples
+    model.vis.quality.shadowsize = q.shadowsize_px
+    if not q.shadows:
+        model.light_castshadow[:] = 0
+    if not q.reflections:
+        model.mat_reflectance[:] = 0.0
+    return model
