@@ -1,0 +1,1 @@
+"""Scripted expert drivers: lane keeping, overtaking, leaders, recovery injection, DART, DAgger."""
