@@ -1,0 +1,145 @@
+"""The rc_testbed task suite, in the manner of dm_control's.
+
+    from rc_testbed import suite
+    env = suite.load("track", "overtake_straight", task_kwargs={"random": 0, "pixels": True})
+    timestep = env.reset()
+
+Scenarios are data: `tasks/*.toml` names each task, its kind (which config and
+task class), its tags and its default keywords. `task_kwargs` override those
+defaults; `random` seeds the episode sequence as in dm_control.
+
+Task keywords are the fields of the kind's config dataclass (for example
+`OvertakeConfig`), plus the fields of `CommonConfig` (agents, pixels,
+image_size, fov_deg, render_quality, time_limit_s, reward, randomization) given
+flat. `track` may be a dict of `TrackConfig` fields; `randomization=True`
+turns on domain randomisation with default ranges (or pass a dict of ranges).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections import OrderedDict
+
+import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
+from rc_testbed import paths
+from rc_testbed.suite import track_tasks
+from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCEnvironment
+from rc_testbed.suite.physics import RCPhysics
+from rc_testbed.suite.randomization import RandomizationConfig
+from rc_testbed.suite.rewards import RewardConfig
+from rc_testbed.world.scene import SceneConfig, build_model
+from rc_testbed.world.track import TrackConfig
+
+# kind -> (config class, task class, scene builder(config) -> MjModel)
+KINDS = {
+    "lane_keep": (
+        track_tasks.LaneKeepConfig,
+        track_tasks.LaneKeep,
+        lambda c: build_model(SceneConfig(track=c.track, n_cars=c.n_cars)),
+    ),
+    "overtake": (
+        track_tasks.OvertakeConfig,
+        track_tasks.Overtake,
+        lambda c: build_model(SceneConfig(track=c.track, n_cars=2)),
+    ),
+}
+
+
+def _read_scenarios() -> OrderedDict:
+    """Every `tasks/<domain>.toml`, in name order; the file's stem is the domain."""
+    scenarios = OrderedDict()
+    for path in sorted(paths.TASKS_DIR.glob("*.toml")):
+        domain, filename = path.stem, path.name
+        with open(path, "rb") as handle:
+            for task, entry in tomllib.load(handle).items():
+                if entry["kind"] not in KINDS:
+                    raise ValueError(f"{filename}: task {task!r} has unknown kind {entry['kind']!r}")
+                scenarios[(domain, task)] = entry
+    return scenarios
+
+
+SCENARIOS = _read_scenarios()
+ALL_TASKS = tuple(SCENARIOS)
+TAGS = tuple(sorted({tag for entry in SCENARIOS.values() for tag in entry.get("tags", [])}))
+
+
+def tasks_with_tag(tag: str) -> tuple[tuple[str, str], ...]:
+    """(domain, task) pairs carrying `tag` (see TAGS)."""
+    if tag not in TAGS:
+        raise ValueError(f"unknown tag {tag!r}; tags are {list(TAGS)}")
+    return tuple(key for key, entry in SCENARIOS.items() if tag in entry.get("tags", []))
+
+
+def describe(domain_name: str, task_name: str) -> str:
+    return SCENARIOS[_check_name(domain_name, task_name)]["description"]
+
+
+def _check_name(domain_name: str, task_name: str) -> tuple[str, str]:
+    domains = sorted({d for d, _ in ALL_TASKS})
+    if domain_name not in domains:
+        raise ValueError(f"unknown domain {domain_name!r}; domains are {domains}")
+    if (domain_name, task_name) not in SCENARIOS:
+        valid = [t for d, t in ALL_TASKS if d == domain_name]
+        raise ValueError(f"unknown task {task_name!r} in domain {domain_name!r}; valid tasks are {valid}")
+    return domain_name, task_name
+
+
+def make_config(domain_name: str, task_name: str, task_kwargs: dict | None = None):
+    """The task's frozen config: scenario defaults, then `task_kwargs` (without `random`)."""
+    entry = SCENARIOS[_check_name(domain_name, task_name)]
+    config_cls = KINDS[entry["kind"]][0]
+    kwargs = {**entry.get("kwargs", {}), **dict(task_kwargs or {})}
+    kwargs.pop("random", None)
+    return build_config(config_cls, kwargs, f"{domain_name}/{task_name}")
+
+
+def build_config(config_cls, kwargs: dict, where: str):
+    """A config instance from flat keywords, with errors that list the valid ones."""
+    kwargs = dict(kwargs)
+    common_fields = {f.name for f in dataclasses.fields(CommonConfig)}
+    own_fields = {f.name for f in dataclasses.fields(config_cls)} - {"common"}
+    unknown = sorted(set(kwargs) - common_fields - own_fields)
+    if unknown:
+        raise TypeError(f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}")
+    default_common = next(f for f in dataclasses.fields(config_cls) if f.name == "common").default_factory()
+    common_kwargs = {k: kwargs.pop(k) for k in list(kwargs) if k in common_fields}
+    if "randomization" in common_kwargs:
+        common_kwargs["randomization"] = _randomization(common_kwargs["randomization"])
+    if isinstance(common_kwargs.get("reward"), dict):
+        common_kwargs["reward"] = RewardConfig(**common_kwargs["reward"])
+    if isinstance(kwargs.get("track"), dict):
+        kwargs["track"] = TrackConfig(**kwargs["track"])
+    return config_cls(**kwargs, common=dataclasses.replace(default_common, **common_kwargs))
+
+
+def _randomization(value):
+    if value is None or value is False:
+        return None
+    if value is True:
+        return RandomizationConfig()
+    if isinstance(value, dict):
+        return RandomizationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+    if isinstance(value, RandomizationConfig):
+        return value
+    raise TypeError(f"randomization must be a bool, a dict of ranges or a RandomizationConfig, got {value!r}")
+
+
+def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):
+    """A `dm_control.rl.control.Environment` for one task (see module docstring)."""
+    config = make_config(domain_name, task_name, task_kwargs)
+    random = (task_kwargs or {}).get("random")
+    _, task_cls, scene = KINDS[SCENARIOS[(domain_name, task_name)]["kind"]]
+    physics = RCPhysics.from_scene(scene(config), config.track)
+    task = task_cls(config, random=random)
+    env_kwargs = dict(environment_kwargs or {})
+    env_kwargs.setdefault("time_limit", config.common.time_limit_s)
+    if "n_sub_steps" not in env_kwargs:
+        env_kwargs.setdefault("control_timestep", CONTROL_TIMESTEP_S)
+    if env_kwargs["time_limit"] != config.common.time_limit_s:
+        # One time limit: the task reports time_up at the same moment the environment stops.
+        task.common = dataclasses.replace(task.common, time_limit_s=env_kwargs["time_limit"])
+    return RCEnvironment(physics, task, **env_kwargs)
+
+
+__all__ = ["ALL_TASKS", "TAGS", "load", "make_config", "tasks_with_tag", "describe"]
