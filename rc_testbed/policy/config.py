@@ -131,6 +131,9 @@ class TrainConfig:
                    mirror-symmetric, so a flip (even with steering negated) would
                    teach driving in the wrong lane.
     seed:          seeds the split, the shuffles, the augmentation and the weights.
+    min_history_frames: a label frame needs this many frames (itself included) of its
+                   segment behind it, beyond what the stack needs; Table I sets it to
+                   the largest span so every architecture is scored on the same frames.
     num_threads:   torch CPU threads (None: leave torch's setting alone).
     """
 
@@ -144,6 +147,7 @@ class TrainConfig:
     augment: bool = True
     shift_px: int = 4
     seed: int = 0
+    min_history_frames: int = 1
     num_threads: int | None = 2
 
     def __post_init__(self):
@@ -157,6 +161,8 @@ class TrainConfig:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
         if not 0.0 <= self.warmup_frac < 1.0:
             raise ValueError(f"warmup_frac must be in [0, 1), got {self.warmup_frac}")
+        if self.min_history_frames < 1:
+            raise ValueError(f"min_history_frames must be >= 1, got {self.min_history_frames}")
         if self.shift_px < 0:
             raise ValueError(f"shift_px must be >= 0, got {self.shift_px}")
 

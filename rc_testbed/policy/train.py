@@ -100,7 +100,9 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
 
     # Split by episode; labels come from gated frames only (earlier frames may be inputs).
     train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed)
-    ends = {name: ds.windows(pcfg.n_frames, pcfg.frame_stride, gated_only=True, episodes=eps)
+    # A window of `span` consecutive frames inside one segment holds the strided stack too.
+    need = max(pcfg.span, config.min_history_frames)
+    ends = {name: ds.windows(need, 1, gated_only=True, episodes=eps)
             for name, eps in (("train", train_eps), ("val", val_eps))}
     for name, idx in ends.items():
         if not ds.gate[idx].all():

@@ -1,0 +1,24 @@
+"""`rc-testbed table1`: train the three architectures and print the paper's Table I beside ours."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("table1", help="reproduce Table I (R-squared of 2D-CNN, 3D-CNN, LRCN)")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder")
+    p.add_argument("--out", required=True, metavar="DIR", help="writes <arch>/ runs, table1.md, table1.json")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--preset", default="default", choices=["default", "paper"])
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from rc_testbed.policy.table1 import format_table1, run_table1
+
+    result = run_table1(args.data, args.out, epochs=args.epochs, preset_name=args.preset, device=args.device,
+                        seed=args.seed, batch_size=args.batch_size)
+    print(format_table1(result))
+    return 0

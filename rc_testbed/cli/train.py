@@ -1,0 +1,33 @@
+"""`rc-testbed train`: behavioural cloning of one policy on a recorded dataset."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train a 2D-CNN, 3D-CNN or LRCN driving policy")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (from `rc-testbed collect`)")
+    p.add_argument("--arch", required=True, choices=["cnn2d", "cnn3d", "lrcn"])
+    p.add_argument("--out", required=True, metavar="RUN", help="run folder: checkpoint.pt, best.pt, metrics.json, loss.png")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default="default", choices=["default", "paper"],
+                   help="default: 80 px, light (CPU); paper: 160 px, the paper's channels (GPU)")
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--no-augment", action="store_true", help="no brightness/shift augmentation")
+    p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    import json
+
+    from rc_testbed.policy.config import TrainConfig, preset
+    from rc_testbed.policy.train import train
+
+    config = TrainConfig(policy=preset(args.arch, args.preset), epochs=args.epochs, batch_size=args.batch_size,
+                         lr=args.lr, augment=not args.no_augment, seed=args.seed)
+    m = train(config, args.data, args.out, device=args.device, resume=args.resume)
+    print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_epoch", "val_episodes")}))
+    return 0
