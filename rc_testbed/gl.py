@@ -70,24 +70,48 @@ def is_software_renderer(renderer: str) -> bool:
     return any(name in r for name in SOFTWARE_RENDERERS)
 
 
+def _context_class(backend: str):
+    # Chosen here from MUJOCO_GL rather than taken from mujoco's gl_context module,
+    # which froze its choice when mujoco was first imported: a script that imports
+    # mujoco before rc_testbed would otherwise silently get GLFW, which fails headless.
+    if backend == "egl":
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+        from mujoco.osmesa import GLContext
+    elif backend in ("glfw", "glx", "", "1", "on", "true", "enable", "enabled"):
+        from mujoco.glfw import GLContext
+    else:
+        raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason="unknown MUJOCO_GL value"))
+    return GLContext
+
+
 def create_context(width_px: int = 64, height_px: int = 64):
-    """A current OpenGL context of MuJoCo's back end; raises GLUnavailableError with install help."""
+    """A current OpenGL context of the MUJOCO_GL back end; raises GLUnavailableError with install help."""
     backend = backend_name()
     try:
-        from mujoco.rendering.classic import gl_context
-    except ImportError:  # older MuJoCo layouts
-        from mujoco import gl_context  # type: ignore[no-redef]
-    cls = getattr(gl_context, "GLContext", None)
-    if cls is None:
-        raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason="MuJoCo has no GL context class"))
-    try:
-        ctx = cls(width_px, height_px)
+        ctx = _context_class(backend)(width_px, height_px)
         ctx.make_current()
+    except GLUnavailableError:
+        raise
     except Exception as err:  # EGL/GLFW/OSMesa raise many unrelated types here
         raise GLUnavailableError(
             INSTALL_HELP.format(backend=backend, reason=f"{type(err).__name__}: {err}")
         ) from err
+    if backend != "egl" and backend != "osmesa" and not getattr(ctx, "_context", True):
+        # GLFW only warns when it cannot open a window (no DISPLAY) and returns no context.
+        ctx.free()
+        raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason="GLFW could not open a window"))
     return ctx
+
+
+def make_mjr_context(model: mujoco.MjModel, font_scale: int = mujoco.mjtFontScale.mjFONTSCALE_100):
+    """mujoco.MjrContext for the current GL context, with MuJoCo's fatal error made readable."""
+    try:
+        return mujoco.MjrContext(model, font_scale)
+    except mujoco.FatalError as err:
+        raise GLUnavailableError(INSTALL_HELP.format(backend=backend_name(), reason=str(err))) from err
 
 
 def _gl_strings() -> tuple[str, str, str]:

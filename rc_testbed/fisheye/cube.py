@@ -80,8 +80,11 @@ def make_faces(lens: FisheyeLens, face_px: int, pad_px: int = 1) -> list[Face]:
     full_px = face_px + 2 * pad_px
     half = full_px / (2.0 * k)  # half extent of a padded face, tan units
     # How far a side face must reach past its centre line (theta = 90 deg) towards
-    # the back: tan(theta_max - 90 deg); negative for lenses narrower than 180 deg.
+    # the back, tan units: tan(theta_max - 90 deg) straight out, sqrt(2) times that
+    # at the face's corners (azimuth 45 deg), where a side face still owns the ray.
+    # Negative for lenses narrower than 180 deg.
     reach = math.tan(lens.theta_max_rad - math.pi / 2.0)
+    reach *= math.sqrt(2.0) if reach > 0 else 1.0
     side_px = int(math.ceil((1.0 + reach) * k)) + 2 * pad_px
     side_px = max(1, min(full_px, side_px))
     faces = []

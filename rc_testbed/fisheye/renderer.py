@@ -100,7 +100,7 @@ class FisheyeRenderer:
         try:
             quality.offsamples = self.quality.offsamples
             quality.shadowsize = self.quality.shadowsize_px
-            con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+            con = gl.make_mjr_context(model)
         finally:
             quality.offsamples, quality.shadowsize = saved
         # The model's offscreen buffer (visual/global offwidth, offheight) may be
