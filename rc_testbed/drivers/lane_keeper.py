@@ -40,6 +40,9 @@ class LaneKeeperConfig:
     lookahead_gain_s: float = 0.25  # lookahead grows 0.25 m per m/s
     lookahead_min_m: float = 0.6
     lookahead_max_m: float = 2.4
+    # Steering never asks for more than this lateral acceleration (grip is ~9 m/s^2), so a
+    # far-off reference (recovery, swerves) is rejoined without a spin.
+    steer_a_lat_max_mps2: float = 8.0
     # Throttle = v_target / top speed (feed-forward) + gain * speed error (feedback).
     top_speed_mps: float = 6.8
     speed_gain_per_mps: float = 0.3
@@ -95,7 +98,8 @@ class LaneKeeper:
         d_goal = float(ref(s_goal)) if callable(ref) else float(ref)
         gx, gy, _, _ = centerline(self.track, s_goal, d_goal)
         lx, ly = pp.to_car_frame(float(gx), float(gy), ax, ay, ego.yaw_rad)
-        kappa = pp.pursuit_curvature(lx, ly)
+        kappa_max = c.steer_a_lat_max_mps2 / max(ego.speed_mps, 1.0) ** 2
+        kappa = np.clip(pp.pursuit_curvature(lx, ly), -kappa_max, kappa_max)
         return float(pp.curvature_to_steering(kappa, c.wheelbase_m, c.max_steer_rad))
 
     def target_speed(self, ego: CarState, profile_offset_m: float | None = None,
