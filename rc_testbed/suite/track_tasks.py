@@ -128,7 +128,7 @@ class LaneKeep(RCTask):
     def scripted_drivers(self, physics: RCPhysics) -> dict:
         if self.n_cars == 1 or self.common.agents > 1:
             return {}
-        from rc_testbed.drivers import Leader
+        from rc_testbed.drivers.leader import Leader
 
         other_lane = LANE_OUTER if self.ego_lane == LANE_INNER else LANE_INNER
         return {1: Leader(physics.track, other_lane, speed_fraction=1.0, reference_speed_mps=self.config.other_speed_mps)}
@@ -174,7 +174,7 @@ class Overtake(RCTask):
     def scripted_drivers(self, physics: RCPhysics) -> dict:
         if self.common.agents > 1:
             return {}
-        from rc_testbed.drivers import Leader, Stationary
+        from rc_testbed.drivers.leader import Leader, Stationary
 
         if self.config.speed_ratio == 0.0:
             return {1: Stationary()}
