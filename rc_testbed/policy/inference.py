@@ -4,6 +4,9 @@
     policy.reset()                         # at every episode start
     steering, throttle = policy.act(frame) # frame: uint8 (160, 160, 3), once per dataset frame
 
+Latency: about 1.3 ms (2D-CNN), 2.5 ms (LRCN), 4 ms (3D-CNN) per `act` on one
+CPU thread for the default preset (`rc-testbed bench --only training`).
+
 `act` must be called once per dataset frame period (25 Hz in the paper's data),
 because `frame_stride` counts dataset frames. At the first call after `reset` the
 queue is filled with copies of that first frame, so the first command comes at
@@ -33,7 +36,7 @@ def resize_frame(image: np.ndarray, size: int) -> np.ndarray:
 class DrivingPolicy:
     """A stateless network plus the queue of the last `span` preprocessed frames."""
 
-    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu", num_threads: int | None = None):
+    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu", num_threads: int | None = 1):
         if num_threads:
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
@@ -43,8 +46,14 @@ class DrivingPolicy:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
-                        num_threads: int | None = None) -> "DrivingPolicy":
-        """Load a checkpoint written by `rc_testbed.policy.train` (weights_only=True)."""
+                        num_threads: int | None = 1) -> "DrivingPolicy":
+        """Load a checkpoint written by `rc_testbed.policy.train` (weights_only=True).
+
+        num_threads: torch's (process-wide) CPU thread count, or None to leave it.
+        One thread is the default: a batch-1 forward of these small networks gains
+        nothing from a second thread, and on a loaded 2-core machine two threads
+        were measured 30-60x slower (about 80-130 ms instead of 1-4 ms per act).
+        """
         model, _ = load_model(path, device=device)
         return cls(model, device=device, num_threads=num_threads)
 
