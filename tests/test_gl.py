@@ -73,3 +73,23 @@ def test_quality_changes_the_image():
         with FisheyeRenderer(model, ["car1/fisheye"], lens=FisheyeLens(size=64), quality=q) as cam:
             images[q] = cam.render(data)[0].astype(int)
     assert np.abs(images["fast"] - images["quality"]).max() > 30
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_doctor_prints_backend_and_speeds():
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "doctor", "--seconds", "0.2"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    for key in ("MUJOCO_GL back end", "GL renderer", "hardware", "mujoco version", "fisheye 185 deg", "pinhole"):
+        assert key in out.stdout
+
+
+def test_doctor_fails_without_a_backend():
+    env = {"MUJOCO_GL": "glfw", "PATH": "/usr/bin:/bin"}
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "doctor"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode != 0 and "libegl1" in out.stderr
