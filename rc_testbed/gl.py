@@ -5,14 +5,21 @@ first imported (`import rc_testbed` defaults it to "egl"). On machines without a
 GPU, Mesa's llvmpipe serves EGL in software; it works but is 10-100x slower than a
 GPU, so `backend_info()` says which one you got and `rc-testbed doctor` prints it.
 
-Render quality, measured with `rc-testbed bench --only fisheye` (2-core machine,
-Mesa llvmpipe, MuJoCo 4.0.1, the bench's two-car scene, one 160x160 frame):
+Render quality, measured on the project's 2-core machine (Mesa 22.3 llvmpipe,
+MuJoCo 4.0.1, other jobs sharing the CPUs, so +-30 %), frames/s at 160x160, via
+rc_testbed.bench.fisheye; "quality" = shadows + reflections + 4x MSAA:
 
-    quality   pinhole mujoco.Renderer   185 deg fisheye (1 mount)
-    "fast"    see the bench figures      see the bench figures
-    "quality" (shadows + 4x MSAA) is several times slower on llvmpipe.
+    scene (quality)            pinhole   fisheye 1 mount   fisheye 2 mounts
+    demo scene ("fast")          787          243               140
+    demo scene ("quality")        12.4          1.3               0.9
+    world scene ("fast")         104           31                16
+    world scene ("quality")       43           19                10
 
-The exact figures are recorded in `QUALITY_COST_NOTE` below once measured.
+Shadows are the big cost on llvmpipe (the demo scene has a shadow-casting
+light and a reflective floor: 60x slower pinhole, 190x slower fisheye, since
+every cube face redoes the shadow and reflection passes); the world scene's sun
+casts no shadow, so its "quality" row only pays for MSAA. On a GPU (not measured here)
+frames should take well under a millisecond (NOTES.md section 2).
 """
 
 from __future__ import annotations
