@@ -23,7 +23,7 @@ from collections import OrderedDict
 
 import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
 from rc_testbed import paths
-from rc_testbed.suite import track_tasks
+from rc_testbed.suite import arena, track_tasks
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCEnvironment
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import RandomizationConfig
@@ -43,6 +43,7 @@ KINDS = {
         track_tasks.Overtake,
         lambda c: build_model(SceneConfig(track=c.track, n_cars=2)),
     ),
+    "obstacle_avoid": (arena.ObstacleAvoidConfig, arena.ObstacleAvoid, arena.build_arena_model),
 }
 
 
