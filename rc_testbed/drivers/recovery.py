@@ -68,7 +68,7 @@ def recovery_gate(phase: str, offset_m: float, previous_offset_m: float | None, 
     """The record button: returning, off-centre by more than `min_offset_m`, and the offset shrinking."""
     if phase != "return" or previous_offset_m is None:
         return False
-    return abs(offset_m) > min_offset_m and offset_m * (offset_m - previous_offset_m) < 0
+    return bool(abs(offset_m) > min_offset_m and offset_m * (offset_m - previous_offset_m) < 0)
 
 
 @dataclass(frozen=True)
