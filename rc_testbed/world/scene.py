@@ -113,7 +113,8 @@ def _add_floor(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     floor = spec.worldbody.add_geom()
     floor.name = names.FLOOR_GEOM
     floor.type = mujoco.mjtGeom.mjGEOM_PLANE
-    floor.size = [half_x, half_y, 0.05]
+    # The third size is the render grid spacing: a fine grid costs ~100k triangles per face.
+    floor.size = [half_x, half_y, 2.0]
     floor.material = "track_material"
     floor.friction = [1.0, 0.005, 0.0001]
 

@@ -1,0 +1,49 @@
+"""`rc-testbed collect`: record the scripted expert's fisheye dataset."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    from rc_testbed.collect.plan import PLANS
+
+    p = subparsers.add_parser("collect", help="record a dataset of the scripted expert (both cars' fisheyes at 25 Hz)")
+    p.add_argument("--out", required=True, help="dataset folder (resumes if it exists)")
+    p.add_argument("--episodes", type=int, default=24)
+    p.add_argument("--episode-seconds", type=float, default=30.0, help="sim seconds per episode")
+    p.add_argument("--seed", type=int, default=0, help="base seed (0-99); evaluation seeds never overlap")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (one per core)")
+    p.add_argument("--plan", default="paper", choices=sorted(PLANS), help="session plan (composition)")
+    p.add_argument("--image-size", type=int, default=160)
+    p.add_argument("--randomize", action="store_true", help="domain randomisation of physics and appearance")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from rc_testbed.collect.episode import CollectConfig
+    from rc_testbed.collect.runner import collect, composition
+    from rc_testbed.data import format_summary, open_dataset, summarize
+
+    config = CollectConfig(
+        plan=args.plan,
+        episodes=args.episodes,
+        episode_seconds=args.episode_seconds,
+        seed=args.seed,
+        image_size=args.image_size,
+        randomization=args.randomize,
+    )
+    stats = collect(args.out, config, workers=args.workers, progress=not args.no_progress)
+    if stats["episodes_recorded"]:
+        rate = stats["frames_recorded"] / stats["wall_s"]
+        print(f"recorded {stats['episodes_recorded']} episodes ({stats['frames_recorded']} frames) in "
+              f"{stats['wall_s']:.0f} s: {rate:.1f} frames/s, real-time factor {stats['sim_s'] / stats['wall_s']:.2f}; "
+              f"skipped {stats['episodes_skipped']} finished; end statuses {stats['end_status']}")
+    else:
+        print(f"nothing to record: all {config.episodes} episodes are already in {args.out}")
+    print(format_summary(summarize(args.out)))
+    dataset = open_dataset(args.out, load_images=False)
+    shares = composition(dataset)
+    print("recorded (gated) frames by session kind: "
+          + ", ".join(f"{kind} {share:.0%}" for kind, share in shares.items())
+          + "  (paper: overtake 50%, recovery 25%, laps 25%)")
+    return 0

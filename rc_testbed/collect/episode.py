@@ -1,0 +1,155 @@
+"""Record one episode: suite task + scripted experts -> columns for the data writer."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from rc_testbed import suite
+from rc_testbed.collect.plan import PlanItem, episode_seed
+from rc_testbed.data.schema import MODE_CODES
+from rc_testbed.drivers.dart import DART
+from rc_testbed.drivers.lane_keeper import LaneKeeper
+from rc_testbed.drivers.leader import Leader
+from rc_testbed.drivers.overtake import OvertakeDriver
+from rc_testbed.drivers.recovery import OscillatingRecovery, RecoveryConfig
+from rc_testbed.world.track import corner_midpoints, straight_midpoints
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """How a dataset is recorded; saved in dataset.json."""
+
+    plan: str = "paper"
+    episodes: int = 24
+    episode_seconds: float = 30.0  # sim time per episode (25 Hz frames)
+    seed: int = 0  # base seed; episode seeds are seed * 10000 + index
+    image_size: int = 160  # fisheye side (px), the paper's 160 x 160
+    render_quality: str = "fast"
+    randomization: bool = False  # domain randomisation of physics and appearance
+    slower_speed_ratio: tuple[float, float] = (0.5, 0.8)  # moving leader: fraction of the ego's speed
+    reference_speed_mps: float = 5.0  # ego cruise speed the ratio refers to
+    recovery_drive_time_s: tuple[float, float] = (0.3, 1.0)  # lane keeping between swerves (~24 % gated)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) -> tuple[dict, dict]:
+    """(task_kwargs, driver_spec) of one episode, drawn from its rng."""
+    lane = str(rng.choice(["inner", "outer"]))
+    kwargs = {
+        "pixels": True,
+        "image_size": config.image_size,
+        "render_quality": config.render_quality,
+        "time_limit_s": config.episode_seconds,
+        "randomization": config.randomization,
+        "lane": lane,
+    }
+    spec = {"lane": lane}
+    if item.kind == "overtake":
+        track = suite.make_config("track", item.task).track
+        places = corner_midpoints(track) if "corner" in item.task else straight_midpoints(track)
+        kwargs.update(location=str(rng.choice(sorted(places))), end_on_overtake=False)
+        if item.other == "slower":
+            ratio = float(rng.uniform(*config.slower_speed_ratio))
+            kwargs.update(speed_ratio=ratio, reference_speed_mps=config.reference_speed_mps, agents=2)
+            spec["leader_ratio"] = ratio
+        else:
+            kwargs.update(speed_ratio=0.0)
+    else:
+        kwargs.update(n_cars=1, start_speed_mps=3.0)
+    return kwargs, spec
+
+
+def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig) -> list:
+    """One expert per recorded (acting) car."""
+    track = env.physics.track
+    lane = env.task.ego_lane
+    if item.kind == "overtake":
+        drivers = [OvertakeDriver(track, lane)]
+        if "leader_ratio" in spec:
+            drivers.append(Leader(track, lane, spec["leader_ratio"], config.reference_speed_mps))
+        return drivers
+    if item.kind == "recovery":
+        recovery = RecoveryConfig(drive_time_s=config.recovery_drive_time_s)
+        return [OscillatingRecovery(LaneKeeper(track, lane), recovery)]
+    if item.kind == "dart":
+        return [DART(LaneKeeper(track, lane))]
+    if item.kind == "laps":
+        return [LaneKeeper(track, lane)]
+    raise ValueError(f"unknown plan item kind {item.kind!r}")
+
+
+def record_episode(item: PlanItem, index: int, config: CollectConfig):
+    """Drive one episode with the experts; returns (cars, state, attrs) for `write_episode`."""
+    seed = episode_seed(config.seed, index)
+    rng = np.random.default_rng(seed)
+    kwargs, spec = scenario(item, config, rng)
+    env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
+    try:
+        drivers = make_drivers(item, spec, env, config)
+        for driver in drivers:
+            driver.reset(np.random.default_rng(rng.integers(2**31)))
+        cars, state = _drive(env, drivers)
+        attrs = {
+            "seed": seed,
+            "plan_item": item.name,
+            "config": {
+                "collect": config.to_dict(),
+                "item": item.to_dict(),
+                "task_kwargs": kwargs,
+                "scenario": spec,
+                # What rebuilds the scene, to re-render frames from the stored qpos.
+                "scene": {"n_cars": env.physics.n_cars, "track": env.physics.track.to_dict()},
+            },
+            "fisheye": env.task.lens_intrinsics or {},
+            "end_status": env.task.status,
+        }
+    finally:
+        env.close()
+    return cars, state, attrs
+
+
+def _drive(env, drivers) -> tuple[list[dict], dict]:
+    n = len(drivers)
+    rows = [[] for _ in range(n)]
+    qpos, qvel, times = [], [], []
+    timestep = env.reset()
+    while True:
+        observations = timestep.observation if n > 1 else [timestep.observation]
+        states = env.physics.car_states()
+        t = float(env.physics.data.time)
+        actions = []
+        for car, driver in enumerate(drivers):
+            out = driver.act(states[car], [s for s in states if s.index != car], t)
+            actions.append([out.steering, out.throttle])
+            rows[car].append((observations[car]["fisheye"], out, states[car], float(env.task.progress_m[car]), t))
+        qpos.append(env.physics.data.qpos.copy())
+        qvel.append(env.physics.data.qvel.copy())
+        times.append(t)
+        if timestep.last():
+            break
+        timestep = env.step(actions if n > 1 else actions[0])
+    cars = [_columns(car_rows) for car_rows in rows]
+    state = {"qpos": np.array(qpos), "qvel": np.array(qvel), "time_s": np.array(times)}
+    return cars, state
+
+
+def _columns(rows) -> dict[str, np.ndarray]:
+    images, outs, states, progress, times = zip(*rows)
+    return {
+        "images": np.stack(images).astype(np.uint8),
+        "steering": np.array([o.label_steering for o in outs], np.float32),
+        "throttle": np.array([o.label_throttle for o in outs], np.float32),
+        "executed_steering": np.array([o.steering for o in outs], np.float32),
+        "executed_throttle": np.array([o.throttle for o in outs], np.float32),
+        "gate": np.array([o.gate for o in outs], bool),
+        "mode": np.array([MODE_CODES[o.mode] for o in outs], np.uint8),
+        "segment": np.zeros(len(rows), np.int32),
+        "time_s": np.array(times, np.float64),
+        "speed_mps": np.array([s.speed_mps for s in states], np.float32),
+        "pose": np.array([[s.x_m, s.y_m, s.yaw_rad] for s in states], np.float32),
+        "track": np.array([[p, s.lateral_m, s.heading_error_rad] for s, p in zip(states, progress)], np.float32),
+    }
