@@ -84,3 +84,32 @@ def test_overlay_tints_salient_pixels():
     out = overlay(frame, mask)
     assert out.shape == frame.shape and out.dtype == np.uint8
     assert out[:, :70].max() == 0 and out[:, 90:, 2].min() > 150
+
+
+@pytest.mark.slow
+def test_trained_policy_looks_at_the_label_bar(tmp_path):
+    """The synthetic frames carry their labels in one bright bar: after training, the
+    2D-CNN's mask should sit on it (seeded, deterministic on the CPU)."""
+    import dataclasses
+
+    from rc_testbed.data import open_dataset
+    from rc_testbed.data.synthetic import make_synthetic_dataset
+    from rc_testbed.policy import TrainConfig
+    from rc_testbed.policy.train import train
+
+    ds = open_dataset(make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=50, image_size=32, seed=0), image_size=80)
+    config = TrainConfig(policy=dataclasses.replace(preset("cnn2d"), dropout=0.0), epochs=6, batch_size=16,
+                         augment=False, seed=0, num_threads=1)
+    train(config, ds, tmp_path / "run", device="cpu", verbose=False)
+    trained, _ = load_model(tmp_path / "run" / "checkpoint.pt")
+    torch.manual_seed(0)
+    untrained = build(config.policy)
+    ends = ds.windows(1)
+    bar = ds.images[ends].min(-1) >= 90  # the bar is at least 96 bright, the noise below 40
+
+    def median_ratio(model):
+        masks = visual_backprop(model, ds.stack(ends, 1))[:, -1].numpy()
+        return float(np.median([m[b].mean() / m[~b].mean() for m, b in zip(masks, bar)]))
+
+    trained_ratio = median_ratio(trained)
+    assert trained_ratio > 3.0 and trained_ratio > 2 * median_ratio(untrained)

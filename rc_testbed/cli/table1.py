@@ -12,6 +12,8 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--no-augment", action="store_true",
+                   help="no brightness/shift augmentation (e.g. for the synthetic set, whose throttle is a brightness)")
     p.set_defaults(func=_main)
 
 
@@ -19,6 +21,6 @@ def _main(args) -> int:
     from rc_testbed.policy.table1 import format_table1, run_table1
 
     result = run_table1(args.data, args.out, epochs=args.epochs, preset_name=args.preset, device=args.device,
-                        seed=args.seed, batch_size=args.batch_size)
+                        seed=args.seed, batch_size=args.batch_size, augment=not args.no_augment)
     print(format_table1(result))
     return 0

@@ -11,13 +11,13 @@ Details fixed here:
   min-max scaled to [0, 1] per sample before it is used (the original used ReLU
   maps, which are non-negative anyway). A constant average carries no spatial
   information and becomes all ones, neutral in the product.
-  Caveat: VisualBackProp assumes "active" means "large positive". On the toy
-  bar dataset (`rc_testbed.policy.arrays.synthetic_arrays`) trained ELU networks
-  answer the bright bar with near-zero activations and the dark noise with large
-  ones, so their masks avoid the bar (averaging |activation| instead changes
-  nothing); read masks of ELU networks as where the features respond, not as
-  proof of what the decision uses. The overlap count of the all-ones transposed
-  convolutions also favours the centre of the deepest map, as in the original.
+  Caveat: VisualBackProp assumes "active" means "large positive", which ELU
+  networks need not honour. Measured on `rc_testbed.data.synthetic` frames (the
+  labels live in one bright bar), default preset at 80 px: the trained networks'
+  mean mask on the bar was 1.3-65x that on the background (median over frames,
+  varying with the seed); tiny networks at 64 px, whose deepest map is 1 x 1,
+  produced masks that avoided the bar. The all-ones transposed convolutions also
+  favour the centre of the deepest map (overlap counting), as in the original.
 * 3D-CNN: the averages are (T, h, w) volumes and the transposed convolutions are
   3D, with the layer's (kt, k, k) kernel, (1, s, s) stride and 'same' temporal
   padding, so the mask has one map per input frame. LRCN: the mask is computed for
