@@ -124,6 +124,10 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
         load_weights(model, ckpt, source=str(out / "checkpoint.pt"))
         opt.load_state_dict(ckpt["optimizer"])
         start_epoch, best_val, history = ckpt["epoch"], ckpt["extra"]["best_val"], ckpt["extra"]["history"]
+        if verbose:
+            print(f"resuming {out} after epoch {start_epoch}/{config.epochs}", file=sys.stderr)
+    elif resume and verbose:
+        print(f"--resume: no {out / 'checkpoint.pt'} yet, starting from epoch 1", file=sys.stderr)
     (out / "config.json").write_text(json.dumps(
         {"train": config.to_dict(), "data": str(data) if isinstance(data, (str, Path)) else type(data).__name__,
          "train_episodes": train_eps, "val_episodes": val_eps}, indent=2))
