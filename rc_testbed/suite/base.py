@@ -49,6 +49,7 @@ class CommonConfig:
     randomization: RandomizationConfig | None = None  # None: no domain randomisation
     reward: rewards.RewardConfig = field(default_factory=rewards.RewardConfig)
     time_limit_s: float = 30.0
+    actuation_latency_s: float = 0.0  # agents' commands take effect this long after the observation
 
 
 class RCTask(base.Task):
@@ -112,6 +113,7 @@ class RCTask(base.Task):
         self.progress_m[:] = 0.0
         self.top_speed_mps[:] = 0.0
         self.applied_commands[:] = 0.0
+        physics.pending_commands.clear()
         self.status = "running"
         self.reward_terms = [_zero_terms() for _ in range(self.common.agents)]
         self._drivers = self.scripted_drivers(physics)
@@ -135,7 +137,11 @@ class RCTask(base.Task):
                 raise ValueError(
                     f"car{agent}: action must have shape (2,) = [steering, throttle], got shape {act.shape}"
                 )
-            self.applied_commands[agent] = physics.apply_command(agent, act[0], act[1])
+            if self.common.actuation_latency_s > 0:
+                due = physics.data.time + self.common.actuation_latency_s
+                self.applied_commands[agent] = physics.schedule_command(agent, act[0], act[1], due)
+            else:
+                self.applied_commands[agent] = physics.apply_command(agent, act[0], act[1])
         states = physics.car_states() if self._drivers else None
         for index, driver in self._drivers.items():
             others = [s for s in states if s.index != index]

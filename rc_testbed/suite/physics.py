@@ -23,7 +23,36 @@ class RCPhysics(dm_mujoco.Physics):
         physics = cls.from_model(wrapper.MjModel(model))
         physics.track = track
         physics.fleet = Fleet(physics.model.ptr, track)
+        physics.pending_commands = []
         return physics
+
+    def schedule_command(self, index: int, steering, throttle, apply_at_s: float) -> tuple[float, float]:
+        """Validate a command now and apply it once sim time reaches `apply_at_s` (actuation latency).
+
+        Returns the clipped command. Commands take effect at the first physics step
+        that starts at or after `apply_at_s`, so latency resolves to the 2 ms step.
+        """
+        from rc_testbed.world.commands import validate_command
+
+        clipped = validate_command(steering, throttle, car=f"car{index}")
+        self.pending_commands.append((apply_at_s, index, clipped))
+        self.pending_commands.sort(key=lambda item: item[0])
+        return clipped
+
+    def _apply_due_commands(self) -> None:
+        now = self.data.time + 1e-9
+        while self.pending_commands and self.pending_commands[0][0] <= now:
+            _, index, (steering, throttle) = self.pending_commands.pop(0)
+            self.fleet.apply(self.data.ptr, index, steering, throttle)
+
+    def step(self, nstep: int = 1) -> None:
+        if not self.pending_commands:
+            super().step(nstep)
+            return
+        # Delayed commands fall inside the control step: advance one physics step at a time.
+        for _ in range(nstep):
+            self._apply_due_commands()
+            super().step(1)
 
     @property
     def n_cars(self) -> int:

@@ -1,0 +1,154 @@
+"""`rc-testbed evaluate`: closed-loop trials on held-out seeds, scored like the paper's Table II.
+
+Trial k of an evaluation with `--seed s` runs the task with the episode seed
+1,000,000 + 1000 s + k: collection seeds are all below 1,000,000
+(collect.plan.MAX_COLLECTION_SEED), so no trial repeats a training episode.
+An overtake trial lasts `trial_seconds` (default 12 s: the approach, the pass and
+several seconds of driving after it); a lane-keep trial is one full lap.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rc_testbed import suite
+from rc_testbed.collect.plan import MAX_COLLECTION_SEED
+from rc_testbed.deploy.loop import run_episode, timing_summary
+from rc_testbed.deploy.metrics import trial_scores
+from rc_testbed.deploy.policies import load_policy
+
+RESULTS_SCHEMA_VERSION = 1
+RESULT_KEYS = (
+    "schema_version", "task", "policy", "trials", "successful_overtakes", "successes", "collisions",
+    "off_track", "top_speed_kmh", "lane_departures", "mean_abs_cross_track_m", "laps", "lap_times_s",
+    "status_counts", "per_trial", "timing", "config",
+)
+# The paper's Table II (20 autonomous laps each).
+PAPER_TABLE_II = {
+    "overtake_straight": {"case": "A (straight)", "successful": 19, "collisions": 1, "top_speed_kmh": 24},
+    "overtake_corner": {"case": "B (corner)", "successful": 16, "collisions": 4, "top_speed_kmh": 24},
+}
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """How an evaluation runs; saved in results.json."""
+
+    task: str = "overtake_straight"
+    trials: int = 20
+    seed: int = 0
+    trial_seconds: float = 12.0
+    actuation_latency_s: float = 0.0
+    realtime: bool = False
+    video_trial: int | None = 0  # which trial gets an MP4 (None: none)
+    device: str = "cpu"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def trial_seed(seed: int, trial: int) -> int:
+    if not 0 <= trial < 1000:
+        raise ValueError(f"at most 1000 trials per evaluation seed, got trial {trial}")
+    return MAX_COLLECTION_SEED + 1000 * seed + trial
+
+
+def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
+    kind = suite.SCENARIOS[("track", config.task)]["kind"]
+    kwargs = {"pixels": needs_pixels, "actuation_latency_s": config.actuation_latency_s}
+    if kind == "overtake":
+        kwargs.update(end_on_overtake=False, time_limit_s=config.trial_seconds)
+    else:
+        kwargs.update(laps=1, time_limit_s=max(config.trial_seconds, 30.0), start_speed_mps=3.0)
+    return kwargs
+
+
+def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = True, policy=None) -> dict:
+    """Run the trials, write results.json, table.md, trajectories.png (and a video); return the results."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    policy = policy or load_policy(policy_spec, device=config.device)
+    is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
+    rows, traces, trajectories = [], [], []
+    kwargs = task_kwargs(config, policy.needs_pixels or config.video_trial is not None)
+    for trial in tqdm(range(config.trials), desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr):
+        env = suite.load("track", config.task, task_kwargs={"random": trial_seed(config.seed, trial), **kwargs})
+        try:
+            recorder = None
+            if trial == config.video_trial:
+                from rc_testbed.deploy.video import FrameRecorder
+
+                recorder = FrameRecorder(env)
+            trace = run_episode(env, policy, realtime=config.realtime, video=recorder)
+            passed = bool(getattr(env.task, "passed", False)) if is_overtake else None
+            row = trial_scores(env.physics.track, trace, env.task.status, passed, is_overtake)
+            row["seed"] = trial_seed(config.seed, trial)
+            rows.append(row)
+            traces.append(trace)
+            trajectories.append(np.asarray(trace.poses))
+            if recorder is not None:
+                recorder.close()
+                from rc_testbed.deploy.video import write_video
+
+                row["video"] = write_video(out_dir / f"trial_{trial:02d}.mp4", trace.frames)
+                trace.frames.clear()
+            track = env.physics.track
+        finally:
+            env.close()
+    results = aggregate(rows, config, getattr(policy, "name", policy_spec), is_overtake)
+    results["timing"] = timing_summary(traces)
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    (out_dir / "table.md").write_text(markdown_table([results]))
+    from rc_testbed.deploy.plots import plot_trajectories
+
+    plot_trajectories(track, trajectories, [r["status"] for r in rows], out_dir / "trajectories.png",
+                      title=f"{results['policy']} on {config.task}")
+    return results
+
+
+def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool) -> dict:
+    statuses = {}
+    for row in rows:
+        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    return {
+        "schema_version": RESULTS_SCHEMA_VERSION,
+        "task": config.task,
+        "policy": policy_name,
+        "trials": len(rows),
+        "successful_overtakes": sum(r["success"] for r in rows) if is_overtake else None,
+        "successes": sum(r["success"] for r in rows),
+        "collisions": sum(r["collision"] for r in rows),
+        "off_track": sum(r["off_track"] for r in rows),
+        "top_speed_kmh": max((r["top_speed_kmh"] for r in rows), default=0.0),
+        "lane_departures": sum(r["lane_departures"] for r in rows),
+        "mean_abs_cross_track_m": float(np.mean([r["mean_abs_cross_track_m"] for r in rows])) if rows else 0.0,
+        "laps": float(sum(r["laps"] for r in rows)),
+        "lap_times_s": [t for r in rows for t in r["lap_times_s"]],
+        "status_counts": statuses,
+        "per_trial": rows,
+        "config": config.to_dict(),
+    }
+
+
+def markdown_table(results: list[dict]) -> str:
+    """Table II form: successful overtakes out of N, collisions, top speed, plus our extra columns."""
+    header = ("| task | policy | successes / trials | collisions | top speed (km/h) | lane departures "
+              "| mean abs cross-track (m) | laps | statuses | paper (success / collisions / km/h) |")
+    lines = [header, "|" + "---|" * 10]
+    for r in results:
+        paper = PAPER_TABLE_II.get(r["task"])
+        paper_text = f"{paper['successful']}/20, {paper['collisions']}, {paper['top_speed_kmh']}" if paper else "-"
+        statuses = ", ".join(f"{k} {v}" for k, v in sorted(r["status_counts"].items()))
+        lines.append(
+            f"| {r['task']} | {r['policy']} | {r['successes']}/{r['trials']} | {r['collisions']} "
+            f"| {r['top_speed_kmh']:.1f} | {r['lane_departures']} | {r['mean_abs_cross_track_m']:.3f} "
+            f"| {r['laps']:.1f} | {statuses} | {paper_text} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,92 @@
+"""Policies the deployment loop can drive with: a checkpoint, the scripted expert, a callable.
+
+A deployment policy has `reset()`, `needs_pixels` and `act(observation, physics)
+-> (steering, throttle)`. Camera policies read only `observation["fisheye"]`;
+the expert reads the simulator state (it is the upper bound, not a camera policy).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+
+class CheckpointPolicy:
+    """A trained behavioural-cloning network driving from its own fisheye."""
+
+    needs_pixels = True
+
+    def __init__(self, path, device: str = "cpu"):
+        from rc_testbed.policy.inference import DrivingPolicy
+
+        self.path = Path(path)
+        self.driver = DrivingPolicy.from_checkpoint(self.path, device=device)
+        self.name = f"{self.driver.config.arch}:{self.path.name}"
+
+    def reset(self) -> None:
+        self.driver.reset()
+
+    def act(self, observation, physics) -> tuple[float, float]:
+        steering, throttle = self.driver.act(observation["fisheye"])
+        return float(steering), float(throttle)
+
+
+class ExpertPolicy:
+    """The scripted expert of the task (lane keeper, or the overtaking driver) as a policy."""
+
+    needs_pixels = False
+    name = "expert"
+
+    def __init__(self):
+        self._driver = None
+
+    def reset(self) -> None:
+        self._driver = None
+
+    def act(self, observation, physics) -> tuple[float, float]:
+        if self._driver is None:
+            self._driver = _expert_for(physics)
+        states = physics.car_states()
+        out = self._driver.act(states[0], states[1:], physics.data.time)
+        return out.steering, out.throttle
+
+
+def _expert_for(physics):
+    from rc_testbed.drivers.overtake import OvertakeDriver
+    from rc_testbed.world.track import lane_center_offset, LANES
+
+    # The expert keeps the lane the ego started in (the nearest lane centre).
+    lateral = physics.car_state(0).lateral_m
+    lane = min(LANES, key=lambda lane: abs(lateral - lane_center_offset(physics.track, lane)))
+    driver = OvertakeDriver(physics.track, lane)
+    driver.reset(np.random.default_rng(0))
+    return driver
+
+
+class CallablePolicy:
+    """Wrap `fn(observation, physics) -> (steering, throttle)`."""
+
+    def __init__(self, fn: Callable, needs_pixels: bool = True, name: str = "callable"):
+        self.fn, self.needs_pixels, self.name = fn, needs_pixels, name
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation, physics) -> tuple[float, float]:
+        steering, throttle = self.fn(observation, physics)
+        return float(steering), float(throttle)
+
+
+def load_policy(spec: str, device: str = "cpu"):
+    """'expert' or the path of a checkpoint written by `rc-testbed train`."""
+    if spec == "expert":
+        return ExpertPolicy()
+    path = Path(spec)
+    if path.is_dir():
+        candidates = [path / "best.pt", path / "checkpoint.pt"]
+        path = next((c for c in candidates if c.exists()), path / "best.pt")
+    if not path.exists():
+        raise FileNotFoundError(f"policy {spec!r} is neither 'expert' nor an existing checkpoint (looked for {path})")
+    return CheckpointPolicy(path, device=device)
