@@ -1,0 +1,30 @@
+"""`rc-testbed demo`: collect, train the 3D-CNN, evaluate it closed loop, write a report."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    from rc_testbed.deploy.demo import DemoConfig
+
+    d = DemoConfig()
+    p = subparsers.add_parser("demo", help="end-to-end OP-CAS pipeline on built-in defaults (~15 min on 2 cores)")
+    p.add_argument("--out", default="runs/demo", help="output folder (an interrupted demo resumes)")
+    p.add_argument("--episodes", type=int, default=d.episodes)
+    p.add_argument("--episode-seconds", type=float, default=d.episode_seconds)
+    p.add_argument("--workers", type=int, default=d.workers)
+    p.add_argument("--epochs", type=int, default=d.epochs)
+    p.add_argument("--trials", type=int, default=d.trials, help="closed-loop trials per task and policy")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--device", default=d.device, choices=["auto", "cpu", "cuda"])
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from rc_testbed.deploy.demo import DemoConfig, run_demo
+
+    config = DemoConfig(episodes=args.episodes, episode_seconds=args.episode_seconds, workers=args.workers,
+                        epochs=args.epochs, trials=args.trials, seed=args.seed, device=args.device)
+    report = run_demo(args.out, config)
+    print(report.read_text())
+    print(f"report: {report}")
+    return 0
