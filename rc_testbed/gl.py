@@ -160,13 +160,16 @@ class RenderQuality:
     shadowsize_px: int  # shadow map size
     fog: bool = False  # fog depends on eye-space depth, so it would show cube-face seams
     haze: bool = False
+    numslices: int = 12  # tessellation of round geoms (tyres): 28 doubles llvmpipe's cost per face
+    numstacks: int = 6
 
 
 QUALITIES = {
     # llvmpipe: a shadow pass per light and 4x MSAA dominate software rendering.
     "fast": RenderQuality("fast", shadows=False, reflections=False, offsamples=0, shadowsize_px=1024),
     # GPUs: shadows and reflections cost well under a millisecond.
-    "quality": RenderQuality("quality", shadows=True, reflections=True, offsamples=4, shadowsize_px=4096),
+    "quality": RenderQuality("quality", shadows=True, reflections=True, offsamples=4, shadowsize_px=4096,
+                             numslices=28, numstacks=16),
 }
 
 
@@ -199,6 +202,8 @@ def apply_render_quality(model: mujoco.MjModel, quality: str | RenderQuality) ->
     q = get_quality(quality)
     model.vis.quality.offsamples = q.offsamples
     model.vis.quality.shadowsize = q.shadowsize_px
+    model.vis.quality.numslices = q.numslices
+    model.vis.quality.numstacks = q.numstacks
     if not q.shadows:
         model.light_castshadow[:] = 0
     if not q.reflections:

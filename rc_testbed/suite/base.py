@@ -218,6 +218,9 @@ class RCTask(base.Task):
     def _render(self, physics: RCPhysics) -> np.ndarray:
         if self._renderer is None:
             from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
+            from rc_testbed.gl import apply_render_quality
+
+            apply_render_quality(physics.model.ptr, self.common.render_quality)
 
             mounts = [physics.fleet.handles[a].fisheye_camera for a in range(self.common.agents)]
             lens = FisheyeLens(size=self.common.image_size, fov_deg=self.common.fov_deg)

@@ -64,6 +64,11 @@ def build_spec(config: SceneConfig = SceneConfig()) -> mujoco.MjSpec:
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
     spec.stat.extent = 10.0
+    # Coarser tessellation of tyres and rims: halves the triangles per fisheye face,
+    # which doubles software-GL frame rates (measured: 2 mounts 21 -> 47 fps under load)
+    # at no visible cost at 160 px. gl.apply_render_quality("quality") restores it.
+    spec.visual.quality.numslices = 12
+    spec.visual.quality.numstacks = 6
     _add_floor(spec, config)
     _add_sky_and_light(spec)
     for index in range(config.n_cars):
