@@ -102,8 +102,7 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
             track = env.physics.track
         finally:
             env.close()
-    results = aggregate(rows, config, getattr(policy, "name", policy_spec), is_overtake)
-    results["timing"] = timing_summary(traces)
+    results = aggregate(rows, config, getattr(policy, "name", policy_spec), is_overtake, timing_summary(traces))
     (out_dir / "results.json").write_text(json.dumps(results, indent=2))
     (out_dir / "table.md").write_text(markdown_table([results]))
     from rc_testbed.deploy.plots import plot_trajectories
@@ -113,7 +112,8 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     return results
 
 
-def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool) -> dict:
+def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool,
+              timing: dict | None = None) -> dict:
     statuses = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
@@ -133,6 +133,7 @@ def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtak
         "lap_times_s": [t for r in rows for t in r["lap_times_s"]],
         "status_counts": statuses,
         "per_trial": rows,
+        "timing": timing or {},
         "config": config.to_dict(),
     }
 

@@ -1,0 +1,84 @@
+"""`rc-testbed dqn train|play|compare`: DQN obstacle avoidance in arena/obstacle_avoid."""
+
+from __future__ import annotations
+
+import json
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("dqn", help="DQN obstacle avoidance with three distance sensors (train, play, compare)")
+    sub = p.add_subparsers(dest="dqn_command", metavar="ACTION")
+
+    t = sub.add_parser("train", help="train a DQN agent; writes CSV logs, plots, config.json and checkpoints")
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--frames", type=int, default=100_000, help="training frames (40 ms control steps)")
+    t.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="hidden layer sizes")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--envs", type=int, default=4, help="arena copies stepped together")
+    t.add_argument("--noise", type=float, default=0.0, help="rangefinder noise std (m)")
+    t.add_argument("--set", nargs="*", default=[], metavar="KEY=JSON",
+                   help="other DQNConfig fields, e.g. lr=1e-3 tau=0.005")
+    t.set_defaults(func=_train)
+
+    pl = sub.add_parser("play", help="drive a saved model; print distances, optionally write a video")
+    pl.add_argument("--policy", required=True, help="checkpoint (.pt), or 'rule' / 'random'")
+    pl.add_argument("--episodes", type=int, default=3)
+    pl.add_argument("--seed", type=int, default=20_000, help="first episode seed")
+    pl.add_argument("--video", help="write an mp4 of the episodes here")
+    pl.add_argument("--camera", default="overhead", choices=["overhead", "chase"])
+    pl.add_argument("--size", type=int, default=320, help="video side (px)")
+    pl.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode")
+    pl.set_defaults(func=_play)
+
+    c = sub.add_parser("compare", help="median distance before a crash: DQN vs random vs rule, same seeds")
+    c.add_argument("--policy", help="checkpoint (.pt); omit to compare the baselines only")
+    c.add_argument("--episodes", type=int, default=20)
+    c.add_argument("--seed", type=int, default=20_000, help="first episode seed")
+    c.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode (distance is censored there)")
+    c.add_argument("--json", help="also write the scores here")
+    c.set_defaults(func=_compare)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _train(args) -> int:
+    from rc_testbed.dqn import DQNConfig, train
+
+    extra = {key: json.loads(value) for key, value in (item.split("=", 1) for item in args.set)}
+    task_kwargs = {"rangefinder_noise_m": args.noise} if args.noise else {}
+    config = DQNConfig(frames=args.frames, hidden=tuple(args.hidden), seed=args.seed, n_envs=args.envs,
+                       task_kwargs=task_kwargs, **extra)
+    summary = train(config, args.out)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _play(args) -> int:
+    from rc_testbed.dqn.play import load_policy, play
+
+    results = play(load_policy(args.policy), args.episodes, args.seed, video=args.video, camera=args.camera,
+                   size=args.size, time_limit_s=args.time_limit)
+    for r in results:
+        print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * 0.04:5.1f} s, {r.status}")
+    if args.video:
+        print(f"video: {args.video}")
+    return 0
+
+
+def _compare(args) -> int:
+    from rc_testbed.dqn.baselines import RandomPolicy, format_scores, rule_action, score_policies
+    from rc_testbed.dqn.play import load_policy
+
+    policies = {}
+    if args.policy:
+        policies["dqn"] = load_policy(args.policy)
+    policies["random"] = RandomPolicy()
+    policies["rule"] = rule_action
+    seeds = range(args.seed, args.seed + args.episodes)
+    scores = score_policies(policies, seeds, time_limit_s=args.time_limit)
+    print(f"arena/obstacle_avoid, seeds {args.seed}..{args.seed + args.episodes - 1}, {args.time_limit:g} s limit")
+    print(format_scores(scores))
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({name: {"median_m": s.median_m, "crash_fraction": s.crash_fraction,
+                              "distances_m": s.distances.tolist()} for name, s in scores.items()}, handle, indent=2)
+    return 0

@@ -1,0 +1,24 @@
+"""DQN obstacle avoidance in `arena/obstacle_avoid` (the student report's game, issue 9).
+
+    from rc_testbed.dqn import DQNConfig, train
+    summary = train(DQNConfig(frames=100_000), "runs/dqn")
+
+Modules: actions (discrete action -> command), env (compact state, batched
+stepping), replay (ring buffer), network (Q MLP), agent (DQN, checkpoints),
+train (loop and logs), baselines (random, rule, comparison), play (video),
+plots (the report's three figures).
+"""
+
+from rc_testbed.dqn.actions import ACTION_NAMES, N_ACTIONS, ActionConfig, action_to_command
+from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at, soft_update, td_targets
+from rc_testbed.dqn.baselines import RandomPolicy, format_scores, median_distances, rule_action, score_policies
+from rc_testbed.dqn.env import STATE_DIM, VecArena, run_episode, state_vector
+from rc_testbed.dqn.replay import ReplayBuffer
+from rc_testbed.dqn.train import evaluate_greedy, train
+
+__all__ = [
+    "ACTION_NAMES", "N_ACTIONS", "ActionConfig", "action_to_command", "DQNAgent", "DQNConfig", "epsilon_at",
+    "soft_update", "td_targets", "RandomPolicy", "format_scores", "median_distances", "rule_action",
+    "score_policies", "STATE_DIM", "VecArena", "run_episode", "state_vector", "ReplayBuffer",
+    "evaluate_greedy", "train",
+]

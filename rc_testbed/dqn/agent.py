@@ -1,0 +1,189 @@
+"""DQN (Mnih et al. 2015) for the arena: config, epsilon schedule, TD targets, agent, checkpoints.
+
+Why our own compact DQN in torch rather than stable-baselines3: the project
+already depends on torch, SB3 is not installed, and the whole algorithm is a
+page (a replay ring, two MLPs, one loss); owning it keeps the report's choices
+(1,000 observed frames, 25,000-frame checkpoints, loss history) explicit and the
+checkpoints plain state dicts loadable with `torch.load(weights_only=True)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
+from rc_testbed.dqn.env import STATE_DIM
+from rc_testbed.dqn.network import QNetwork
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Everything a training run needs; saved as config.json and inside every checkpoint."""
+
+    frames: int = 100_000  # environment frames (control steps, 40 ms each) to train for
+    observe_frames: int = 1_000  # frames of pure exploration before the first update (the report's 1000)
+    n_envs: int = 4  # arena copies stepped together
+    hidden: tuple[int, ...] = (256, 256)  # the report compared 128x128 .. 1024x1024; 256x256 looked best
+    dropout: float = 0.0  # the report used 0.2 on the second layer
+    lr: float = 5e-4  # Adam
+    batch_size: int = 64
+    gamma: float = 0.97  # discount per 40 ms step: a ~1.3 s horizon, several times the time to a wall
+    buffer_capacity: int = 50_000  # transitions
+    frames_per_update: int = 1  # one gradient step per this many frames
+    target_update_every: int = 1_000  # updates between hard target copies (used when tau is None)
+    tau: float | None = None  # Polyak rate per update instead of hard copies (e.g. 0.005)
+    double_dqn: bool = True  # the online net picks the next action, the target net values it
+    huber_delta: float = 1.0
+    grad_clip: float = 10.0
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay_frames: int = 50_000  # linear decay after the observation phase
+    checkpoint_every: int = 25_000  # frames (the report's 25,000)
+    eval_every: int = 10_000  # frames between greedy evaluations
+    eval_episodes: int = 5
+    eval_seed: int = 10_000  # evaluation episodes use seeds eval_seed, eval_seed + 1, ...
+    eval_time_limit_s: float = 20.0
+    loss_window: int = 250  # updates averaged per loss-log row
+    seed: int = 0
+    task_kwargs: dict = field(default_factory=dict)  # arena/obstacle_avoid keywords (e.g. rangefinder_noise_m)
+    actions: ActionConfig = field(default_factory=ActionConfig)
+
+    def __post_init__(self):
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        if isinstance(self.actions, dict):
+            object.__setattr__(self, "actions", ActionConfig(**self.actions))
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"hidden must be positive layer sizes, got {self.hidden}")
+        if not 0 <= self.epsilon_end <= self.epsilon_start <= 1:
+            raise ValueError("need 0 <= epsilon_end <= epsilon_start <= 1")
+        if self.tau is not None and not 0 < self.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if self.frames < 1 or self.observe_frames < 0:
+            raise ValueError("frames must be >= 1 and observe_frames >= 0")
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["hidden"] = list(self.hidden)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "DQNConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+
+def epsilon_at(frame: int, config: DQNConfig) -> float:
+    """Exploration rate at `frame`: 1 while observing, then linear down to epsilon_end."""
+    if frame < config.observe_frames:
+        return config.epsilon_start
+    fraction = min(1.0, (frame - config.observe_frames) / max(1, config.epsilon_decay_frames))
+    return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
+
+
+def td_targets(rewards, terminals, next_q_target, gamma: float, next_q_online=None) -> torch.Tensor:
+    """r + gamma (1 - terminal) Q'(s', a*): a* = argmax of the online net (double DQN) or of Q'.
+
+    rewards, terminals (B,); next_q_* (B, n_actions).
+    """
+    chooser = next_q_online if next_q_online is not None else next_q_target
+    best = chooser.argmax(dim=1, keepdim=True)  # (B, 1)
+    return rewards + gamma * (1.0 - terminals) * next_q_target.gather(1, best).squeeze(1)
+
+
+def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
+    """target <- tau * online + (1 - tau) * target (tau = 1: a hard copy)."""
+    with torch.no_grad():
+        for t, o in zip(target.parameters(), online.parameters()):
+            t.mul_(1.0 - tau).add_(o, alpha=tau)
+
+
+class DQNAgent:
+    """Online and target Q-networks with their optimiser; stateless apart from the update count."""
+
+    def __init__(self, config: DQNConfig):
+        self.config = config
+        torch.manual_seed(config.seed)
+        self.online = QNetwork(STATE_DIM, N_ACTIONS, config.hidden, config.dropout)
+        self.target = QNetwork(STATE_DIM, N_ACTIONS, config.hidden, config.dropout)
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.eval()
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
+        self.updates = 0
+
+    @torch.no_grad()
+    def q_values(self, states: np.ndarray) -> np.ndarray:
+        self.online.eval()
+        q = self.online(torch.as_tensor(np.atleast_2d(states), dtype=torch.float32)).numpy()
+        self.online.train()
+        return q  # (n, n_actions)
+
+    def act(self, states: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
+        """Epsilon-greedy action indices for a batch of states (n, 4)."""
+        greedy = self.q_values(states).argmax(axis=1)
+        explore = rng.random(len(greedy)) < epsilon
+        return np.where(explore, rng.integers(0, N_ACTIONS, len(greedy)), greedy)
+
+    def greedy(self, state: np.ndarray) -> int:
+        return int(self.q_values(state)[0].argmax())
+
+    def update(self, batch: dict[str, np.ndarray]) -> float:
+        """One gradient step on the Huber TD loss; syncs the target net as configured. Returns the loss."""
+        c = self.config
+        s = torch.as_tensor(batch["states"])
+        a = torch.as_tensor(batch["actions"])
+        r = torch.as_tensor(batch["rewards"])
+        s2 = torch.as_tensor(batch["next_states"])
+        done = torch.as_tensor(batch["terminals"])
+        q = self.online(s).gather(1, a[:, None]).squeeze(1)  # (B,)
+        with torch.no_grad():
+            next_online = self.online(s2) if c.double_dqn else None
+            target = td_targets(r, done, self.target(s2), c.gamma, next_online)
+        loss = F.huber_loss(q, target, delta=c.huber_delta)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.online.parameters(), c.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        self.sync_target()
+        return float(loss.detach())
+
+    def sync_target(self) -> None:
+        """Polyak every update, or a hard copy every `target_update_every` updates."""
+        if self.config.tau is not None:
+            soft_update(self.target, self.online, self.config.tau)
+        elif self.updates % self.config.target_update_every == 0:
+            self.target.load_state_dict(self.online.state_dict())
+
+    # ----- checkpoints -------------------------------------------------------------
+    def save(self, path, frame: int) -> Path:
+        """State dicts plus the config as plain types: loadable with torch.load(weights_only=True)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "config": self.config.to_dict(),
+            "frame": int(frame),
+            "updates": int(self.updates),
+        }
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(path)  # atomic: a crash mid-save never leaves a half checkpoint
+        return path
+
+    @classmethod
+    def load(cls, path) -> "DQNAgent":
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+        agent = cls(DQNConfig.from_dict(payload["config"]))
+        agent.online.load_state_dict(payload["online"])
+        agent.target.load_state_dict(payload["target"])
+        agent.optimizer.load_state_dict(payload["optimizer"])
+        agent.updates = int(payload["updates"])
+        return agent

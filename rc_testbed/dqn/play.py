@@ -1,0 +1,76 @@
+"""Watch a policy drive: seeded episodes, printed distances, an optional overhead or chase video."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rc_testbed.dqn.actions import ActionConfig, action_to_command
+from rc_testbed.dqn.env import EpisodeResult, make_env, state_vector
+
+
+def load_policy(spec: str):
+    """A policy from a checkpoint path, or the baselines 'rule' / 'random'. Returns (state) -> action."""
+    from rc_testbed.dqn.baselines import RandomPolicy, rule_action
+
+    if spec == "rule":
+        return rule_action
+    if spec == "random":
+        return RandomPolicy()
+    from rc_testbed.dqn.agent import DQNAgent
+
+    agent = DQNAgent.load(spec)
+    policy = agent.greedy
+    policy.actions = agent.config.actions  # the action set the agent was trained with
+    policy.task_kwargs = dict(agent.config.task_kwargs)
+    return policy
+
+
+def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None, camera: str = "overhead",
+         size: int = 320, time_limit_s: float = 30.0, fps: int = 25) -> list[EpisodeResult]:
+    """Run `episodes` greedy episodes from seeds seed, seed+1, ...; write an mp4 when `video` is given."""
+    actions = getattr(policy, "actions", ActionConfig())
+    task_kwargs = {**getattr(policy, "task_kwargs", {}), "time_limit_s": time_limit_s}
+    env = make_env(0, task_kwargs)
+    physics = env.physics
+    renderer = writer = None
+    if video:
+        import imageio.v2 as imageio
+        import mujoco
+
+        from rc_testbed.suite.arena import OVERHEAD_CAMERA
+        from rc_testbed.world import names
+
+        renderer = mujoco.Renderer(physics.model.ptr, size, size)
+        camera_name = OVERHEAD_CAMERA if camera == "overhead" else names.car_name(0, names.CAR_CHASE_CAMERA)
+        option = mujoco.MjvOption()
+        option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = True  # draw the three rays
+        writer = imageio.get_writer(video, fps=fps, macro_block_size=1)
+    results = []
+    try:
+        for k in range(episodes):
+            if hasattr(policy, "reseed"):
+                policy.reseed(seed + k)
+            env.task.random.seed(seed + k)
+            ts = env.reset()
+            total, steps = 0.0, 0
+            max_range = env.task.config.rangefinder_max_m
+            while True:
+                if renderer is not None:
+                    renderer.update_scene(physics.data.ptr, camera=camera_name, scene_option=option)
+                    writer.append_data(renderer.render())
+                ts = env.step(action_to_command(policy(state_vector(ts.observation, max_range)), actions))
+                total += ts.reward
+                steps += 1
+                if ts.last():
+                    break
+            results.append(EpisodeResult(seed + k, float(env.task.progress_m[0]), steps, env.task.status, total))
+            if writer is not None:  # a half-second black gap between episodes
+                for _ in range(fps // 2):
+                    writer.append_data(np.zeros((size, size, 3), dtype=np.uint8))
+    finally:
+        if writer is not None:
+            writer.close()
+        if renderer is not None:
+            renderer.close()
+        env.close()
+    return results

@@ -1,0 +1,60 @@
+"""The report's three plots from a run's CSV logs: loss history, distance per episode, evaluation score."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+
+def _read(path: Path) -> dict[str, list]:
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {key: [row[key] for row in rows] for key in (rows[0].keys() if rows else [])}
+
+
+def _moving_average(values, window: int):
+    import numpy as np
+
+    values = np.asarray(values, dtype=float)
+    if len(values) < window:
+        return values
+    kernel = np.ones(window) / window
+    return np.convolve(values, kernel, mode="valid")
+
+
+def plot_run(run_dir) -> list[Path]:
+    """Write loss.png, distance.png and eval.png next to the CSVs; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = Path(run_dir)
+    written = []
+    specs = (
+        ("loss.csv", "loss.png", "frame", "loss", "Loss history (Huber, mean per window)", "loss"),
+        ("episodes.csv", "distance.png", "episode", "distance_m", "Distance per training episode", "distance (m)"),
+        ("eval.csv", "eval.png", "frame", "median_distance_m", "Evaluation: median greedy distance", "distance (m)"),
+    )
+    for source, target, x_key, y_key, title, ylabel in specs:
+        data = _read(run / source) if (run / source).exists() else {}
+        fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+        if data.get(x_key):
+            x = [float(v) for v in data[x_key]]
+            y = [float(v) for v in data[y_key]]
+            ax.plot(x, y, lw=0.8, alpha=0.5 if source == "episodes.csv" else 1.0, marker="o" if source == "eval.csv" else None)
+            if source == "episodes.csv" and len(y) >= 20:
+                smooth = _moving_average(y, 20)
+                ax.plot(x[19:], smooth, lw=1.5, label="moving average (20)")
+                ax.legend()
+        if source == "loss.csv":
+            ax.set_yscale("log")
+        ax.set_title(title)
+        ax.set_xlabel(x_key)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(run / target)
+        plt.close(fig)
+        written.append(run / target)
+    return written

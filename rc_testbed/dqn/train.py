@@ -1,0 +1,139 @@
+"""The DQN training loop, with the report's logs: loss history, distance per episode, evaluation score.
+
+Outputs in `out_dir`:
+  config.json          the DQNConfig
+  loss.csv             frame, updates, epsilon, mean Huber loss over the last `loss_window` updates
+  episodes.csv         episode, frame, distance_m, steps, status, return (training episodes, exploring)
+  eval.csv             frame, median/mean distance (m) and crash fraction of greedy episodes on fixed seeds
+  ckpt_<frame>.pt      every `checkpoint_every` frames, and final.pt
+  loss.png, distance.png, eval.png   (plots.py)
+
+The report's "evaluation score" was Keras' loss on the last training batch; a
+greedy drive on fixed seeds says more about the policy, so that is logged
+instead (the loss history is in loss.csv).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at
+from rc_testbed.dqn.env import STATE_DIM, VecArena, make_env, run_episode
+from rc_testbed.dqn.replay import ReplayBuffer
+
+
+class _Csv:
+    """A CSV file kept open and flushed per row, so a killed run keeps its logs."""
+
+    def __init__(self, path: Path, header: list[str]):
+        self.handle = open(path, "w", newline="")
+        self.writer = csv.writer(self.handle)
+        self.writer.writerow(header)
+
+    def row(self, *values) -> None:
+        self.writer.writerow(values)
+        self.handle.flush()
+
+    def close(self) -> None:
+        self.handle.close()
+
+
+def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
+    """Greedy episodes on seeds eval_seed.. : median and mean distance (m), crash fraction."""
+    env = env or make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
+    results = [
+        run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)
+    ]
+    distances = [r.distance_m for r in results]
+    return {
+        "median_distance_m": float(np.median(distances)),
+        "mean_distance_m": float(np.mean(distances)),
+        "crash_fraction": float(np.mean([r.status == "crashed" for r in results])),
+    }
+
+
+def train(config: DQNConfig, out_dir, log=print) -> dict:
+    """Train for `config.frames` frames; returns a summary (also written as summary.json)."""
+    import torch
+
+    # Tiny MLPs gain nothing from intra-op threads, and these machines' cores are shared.
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    rng = np.random.default_rng(config.seed)
+    agent = DQNAgent(config)
+    envs = VecArena(config.n_envs, config.seed, config.task_kwargs, config.actions)
+    eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
+    buffer = ReplayBuffer(config.buffer_capacity, STATE_DIM)
+    loss_log = _Csv(out / "loss.csv", ["frame", "updates", "epsilon", "loss"])
+    episode_log = _Csv(out / "episodes.csv", ["episode", "frame", "distance_m", "steps", "status", "return"])
+    eval_log = _Csv(out / "eval.csv", ["frame", "median_distance_m", "mean_distance_m", "crash_fraction"])
+
+    states = envs.reset()
+    frame, episodes, update_debt = 0, 0, 0.0
+    losses: list[float] = []
+    best = 0.0
+    start = time.perf_counter()
+    env_time = 0.0
+    next_ckpt, next_eval = config.checkpoint_every, config.eval_every
+    while frame < config.frames:
+        epsilon = epsilon_at(frame, config)
+        actions = agent.act(states, epsilon, rng)
+        t0 = time.perf_counter()
+        new_states, next_states, rewards, terminals, finished = envs.step(actions)
+        env_time += time.perf_counter() - t0
+        buffer.add(states, actions, rewards, next_states, terminals)
+        states = new_states
+        frame += envs.n_envs
+        for result in finished:
+            episodes += 1
+            best = max(best, result.distance_m)
+            episode_log.row(episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}")
+        if frame >= config.observe_frames:
+            update_debt += envs.n_envs / config.frames_per_update
+            while update_debt >= 1:
+                update_debt -= 1
+                losses.append(agent.update(buffer.sample(config.batch_size, rng)))
+                if len(losses) == config.loss_window:
+                    loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
+                    losses.clear()
+        if frame >= next_eval:
+            next_eval += config.eval_every
+            score = evaluate_greedy(agent, config, eval_env)
+            eval_log.row(frame, f"{score['median_distance_m']:.3f}", f"{score['mean_distance_m']:.3f}", f"{score['crash_fraction']:.3f}")
+            rate = frame / (time.perf_counter() - start)
+            log(f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
+                f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s")
+        if frame >= next_ckpt:
+            next_ckpt += config.checkpoint_every
+            agent.save(out / f"ckpt_{frame:06d}.pt", frame)
+    agent.save(out / "final.pt", frame)
+    for handle in (loss_log, episode_log, eval_log):
+        handle.close()
+    envs.close()
+    eval_env.close()
+    wall = time.perf_counter() - start
+    summary = {
+        "frames": frame,
+        "episodes": episodes,
+        "updates": agent.updates,
+        "wall_s": wall,
+        "env_s": env_time,
+        "env_frames_per_s": frame / max(env_time, 1e-9),
+        "best_distance_m": best,
+        "final_checkpoint": str(out / "final.pt"),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    try:
+        from rc_testbed.dqn.plots import plot_run
+
+        plot_run(out)
+    except Exception as error:  # plots are a convenience; the CSVs are the record
+        log(f"plotting failed: {error}")
+    return summary

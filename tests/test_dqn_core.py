@@ -1,0 +1,143 @@
+"""DQN pieces: action mapping, replay ring, TD targets, target-network updates, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rc_testbed.dqn import (
+    ACTION_NAMES,
+    ActionConfig,
+    DQNAgent,
+    DQNConfig,
+    ReplayBuffer,
+    action_to_command,
+    epsilon_at,
+    rule_action,
+    soft_update,
+    td_targets,
+)
+
+
+def test_action_mapping():
+    c = ActionConfig(forward_throttle=0.4, steer=0.9, reverse_throttle=-0.5)
+    assert ACTION_NAMES == ("left", "straight", "right", "reverse")
+    np.testing.assert_allclose(action_to_command(0, c), [0.9, 0.4])  # + steering is left
+    np.testing.assert_allclose(action_to_command(1, c), [0.0, 0.4])
+    np.testing.assert_allclose(action_to_command(2, c), [-0.9, 0.4])
+    np.testing.assert_allclose(action_to_command(3, c), [0.0, -0.5])
+    for a in range(4):
+        assert np.all(np.abs(action_to_command(a)) <= 1)
+    with pytest.raises(ValueError, match="action must be in 0..3"):
+        action_to_command(4)
+    with pytest.raises(ValueError):
+        ActionConfig(reverse_throttle=0.2)
+
+
+def test_replay_capacity_shapes_and_wraparound():
+    buf = ReplayBuffer(capacity=5, state_dim=4)
+    for k in range(3):
+        buf.add(np.full((2, 4), k), [k, k], [k, k], np.full((2, 4), k + 0.5), [0, 1])
+    assert len(buf) == 5 and buf.cursor == 1  # 6 written into 5 slots: the oldest (slot 0) overwritten
+    np.testing.assert_array_equal(buf.actions, [2, 0, 1, 1, 2])
+    batch = buf.sample(7, np.random.default_rng(0))
+    assert batch["states"].shape == (7, 4) and batch["next_states"].shape == (7, 4)
+    assert batch["actions"].shape == batch["rewards"].shape == batch["terminals"].shape == (7,)
+    assert batch["states"].dtype == np.float32 and batch["actions"].dtype == np.int64
+    np.testing.assert_allclose(batch["next_states"], batch["states"] + 0.5)  # rows stay aligned
+    with pytest.raises(ValueError):
+        ReplayBuffer(4, 4).sample(1, np.random.default_rng(0))
+
+
+def test_single_transition_add():
+    buf = ReplayBuffer(3, 4)
+    buf.add(np.ones(4), 2, 1.0, np.zeros(4), 1.0)
+    assert len(buf) == 1 and buf.actions[0] == 2 and buf.terminals[0] == 1
+
+
+def test_td_targets_terminal_and_double():
+    r = torch.tensor([1.0, 1.0])
+    done = torch.tensor([0.0, 1.0])
+    q_target = torch.tensor([[1.0, 5.0], [2.0, 3.0]])
+    q_online = torch.tensor([[9.0, 0.0], [0.0, 9.0]])
+    torch.testing.assert_close(td_targets(r, done, q_target, 0.5), torch.tensor([3.5, 1.0]))
+    # Double DQN: the online net picks action 0 in row 0, so the target values it at 1.
+    torch.testing.assert_close(td_targets(r, done, q_target, 0.5, q_online), torch.tensor([1.5, 1.0]))
+
+
+def _batch(n=32, seed=0):
+    rng = np.random.default_rng(seed)
+    return {
+        "states": rng.random((n, 4), dtype=np.float32),
+        "actions": rng.integers(0, 4, n),
+        "rewards": rng.random(n, dtype=np.float32),
+        "next_states": rng.random((n, 4), dtype=np.float32),
+        "terminals": np.zeros(n, dtype=np.float32),
+    }
+
+
+def _params(net):
+    return torch.cat([p.detach().flatten() for p in net.parameters()])
+
+
+def test_hard_target_update_every_k():
+    agent = DQNAgent(DQNConfig(hidden=(16, 16), target_update_every=3, lr=1e-2))
+    start = _params(agent.target).clone()
+    agent.update(_batch())
+    agent.update(_batch(seed=1))
+    torch.testing.assert_close(_params(agent.target), start)  # frozen between copies
+    assert not torch.equal(_params(agent.online), start)
+    agent.update(_batch(seed=2))  # third update: copy
+    torch.testing.assert_close(_params(agent.target), _params(agent.online))
+
+
+def test_polyak_update():
+    torch.manual_seed(0)
+    agent = DQNAgent(DQNConfig(hidden=(8,)))
+    target_before = _params(agent.target).clone()
+    with torch.no_grad():
+        for p in agent.online.parameters():
+            p.add_(1.0)
+    soft_update(agent.target, agent.online, 0.25)
+    torch.testing.assert_close(_params(agent.target), target_before + 0.25)
+    agent = DQNAgent(DQNConfig(hidden=(8,), tau=0.1, lr=1e-2))
+    before = _params(agent.target).clone()
+    agent.update(_batch())
+    online = _params(agent.online)
+    torch.testing.assert_close(_params(agent.target), 0.9 * before + 0.1 * online)
+
+
+def test_epsilon_schedule():
+    c = DQNConfig(observe_frames=1000, epsilon_decay_frames=10_000, epsilon_start=1.0, epsilon_end=0.1)
+    assert epsilon_at(0, c) == 1.0 and epsilon_at(999, c) == 1.0
+    assert epsilon_at(6000, c) == pytest.approx(0.55)
+    assert epsilon_at(11_000, c) == pytest.approx(0.1) and epsilon_at(10**6, c) == pytest.approx(0.1)
+
+
+def test_checkpoint_round_trip_weights_only(tmp_path):
+    config = DQNConfig(hidden=(32, 16), seed=3, task_kwargs={"rangefinder_noise_m": 0.02})
+    agent = DQNAgent(config)
+    agent.update(_batch())
+    path = agent.save(tmp_path / "ckpt.pt", frame=1234)
+    payload = torch.load(path, weights_only=True)
+    assert payload["frame"] == 1234 and payload["config"]["hidden"] == [32, 16]
+    loaded = DQNAgent.load(path)
+    assert loaded.config == config and loaded.updates == 1
+    states = np.random.default_rng(0).random((5, 4), dtype=np.float32)
+    np.testing.assert_array_equal(loaded.q_values(states), agent.q_values(states))
+    torch.testing.assert_close(_params(loaded.target), _params(agent.target))
+
+
+def test_hidden_sizes_configurable():
+    for hidden in ((128, 128), (1024, 1024)):
+        agent = DQNAgent(DQNConfig(hidden=hidden))
+        assert agent.online.net[0].out_features == hidden[0]
+        assert agent.q_values(np.zeros(4, dtype=np.float32)).shape == (1, 4)
+
+
+def test_rule_steers_away_from_nearest_ray():
+    assert rule_action(np.array([1.0, 1.0, 1.0, 0.5])) == 1  # all clear: straight
+    assert rule_action(np.array([0.1, 0.8, 0.9, 0.5])) == 2  # obstacle left: right
+    assert rule_action(np.array([0.9, 0.8, 0.1, 0.5])) == 0  # obstacle right: left
+    assert rule_action(np.array([0.6, 0.1, 0.3, 0.5])) == 0  # ahead, more room left: left
