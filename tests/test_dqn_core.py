@@ -141,3 +141,15 @@ def test_rule_steers_away_from_nearest_ray():
     assert rule_action(np.array([0.1, 0.8, 0.9, 0.5])) == 2  # obstacle left: right
     assert rule_action(np.array([0.9, 0.8, 0.1, 0.5])) == 0  # obstacle right: left
     assert rule_action(np.array([0.6, 0.1, 0.3, 0.5])) == 0  # ahead, more room left: left
+
+
+def test_play_loads_a_checkpoint_with_its_action_set(tmp_path):
+    from rc_testbed.dqn.play import load_policy
+
+    actions = ActionConfig(forward_throttle=0.5, steer=0.7, reverse_throttle=-0.3)
+    agent = DQNAgent(DQNConfig(hidden=(8,), actions=actions, task_kwargs={"n_obstacles": 1}))
+    policy = load_policy(str(agent.save(tmp_path / "a.pt", frame=0)))
+    states = np.random.default_rng(1).random((6, 4), dtype=np.float32)
+    assert [policy(s) for s in states] == [agent.greedy(s) for s in states]
+    assert policy.actions == actions and policy.task_kwargs == {"n_obstacles": 1}
+    assert load_policy("rule") is rule_action

@@ -51,3 +51,26 @@ def test_scores_same_seeds_for_every_policy():
     assert [r.seed for r in scores["random"].results] == [r.seed for r in scores["rule"].results] == [0, 1, 2]
     repeat = score_policies({"random": RandomPolicy()}, range(3), time_limit_s=2.0)
     np.testing.assert_array_equal(repeat["random"].distances, scores["random"].distances)
+
+
+def test_interrupted_training_keeps_agent_and_logs(tmp_path, monkeypatch):
+    from rc_testbed.dqn import DQNAgent, DQNConfig, train
+    from rc_testbed.dqn.env import VecArena
+
+    real_step, calls = VecArena.step, {"n": 0}
+
+    def step_then_ctrl_c(self, actions):
+        calls["n"] += 1
+        if calls["n"] > 300:
+            raise KeyboardInterrupt
+        return real_step(self, actions)
+
+    monkeypatch.setattr(VecArena, "step", step_then_ctrl_c)
+    config = DQNConfig(frames=10_000, observe_frames=100, n_envs=2, hidden=(16,), eval_every=10_000,
+                       checkpoint_every=10_000, task_kwargs={"n_obstacles": 0, "other_car": False})
+    summary = train(config, tmp_path, log=lambda *_: None)
+    assert summary["interrupted"] and summary["frames"] == 600
+    assert not (tmp_path / "final.pt").exists()
+    agent = DQNAgent.load(tmp_path / "interrupted.pt")
+    assert agent.updates == summary["updates"] > 0
+    assert (tmp_path / "loss.csv").read_text().startswith("frame,updates")

@@ -49,7 +49,7 @@ def _train(args) -> int:
                        task_kwargs=task_kwargs, **extra)
     summary = train(config, args.out)
     print(json.dumps(summary, indent=2))
-    return 0
+    return 130 if summary["interrupted"] else 0
 
 
 def _play(args) -> int:

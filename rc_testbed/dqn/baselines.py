@@ -79,7 +79,8 @@ def score_policies(
         for seed in seeds:
             if hasattr(policy, "reseed"):
                 policy.reseed(int(seed))
-            results.append(run_episode(env, policy, int(seed), actions))
+            # A trained agent brings the action set it learnt with; baselines use `actions`.
+            results.append(run_episode(env, policy, int(seed), getattr(policy, "actions", actions)))
         scores[name] = Score(name, results)
     env.close()
     return scores

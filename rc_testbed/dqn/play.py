@@ -18,11 +18,19 @@ def load_policy(spec: str):
         return RandomPolicy()
     from rc_testbed.dqn.agent import DQNAgent
 
-    agent = DQNAgent.load(spec)
-    policy = agent.greedy
-    policy.actions = agent.config.actions  # the action set the agent was trained with
-    policy.task_kwargs = dict(agent.config.task_kwargs)
-    return policy
+    return AgentPolicy(DQNAgent.load(spec))
+
+
+class AgentPolicy:
+    """A trained agent's greedy policy, with the action set and task options it was trained with."""
+
+    def __init__(self, agent):
+        self.agent = agent
+        self.actions = agent.config.actions
+        self.task_kwargs = dict(agent.config.task_kwargs)
+
+    def __call__(self, state) -> int:
+        return self.agent.greedy(state)
 
 
 def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None, camera: str = "overhead",

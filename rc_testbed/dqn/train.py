@@ -5,7 +5,7 @@ Outputs in `out_dir`:
   loss.csv             frame, updates, epsilon, mean Huber loss over the last `loss_window` updates
   episodes.csv         episode, frame, distance_m, steps, status, return (training episodes, exploring)
   eval.csv             frame, median/mean distance (m) and crash fraction of greedy episodes on fixed seeds
-  ckpt_<frame>.pt      every `checkpoint_every` frames, and final.pt
+  ckpt_<frame>.pt      every `checkpoint_every` frames, and final.pt (interrupted.pt after Ctrl-C)
   loss.png, distance.png, eval.png   (plots.py)
 
 The report's "evaluation score" was Keras' loss on the last training batch; a
@@ -82,38 +82,46 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     start = time.perf_counter()
     env_time = 0.0
     next_ckpt, next_eval = config.checkpoint_every, config.eval_every
-    while frame < config.frames:
-        epsilon = epsilon_at(frame, config)
-        actions = agent.act(states, epsilon, rng)
-        t0 = time.perf_counter()
-        new_states, next_states, rewards, terminals, finished = envs.step(actions)
-        env_time += time.perf_counter() - t0
-        buffer.add(states, actions, rewards, next_states, terminals)
-        states = new_states
-        frame += envs.n_envs
-        for result in finished:
-            episodes += 1
-            best = max(best, result.distance_m)
-            episode_log.row(episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}")
-        if frame >= config.observe_frames:
-            update_debt += envs.n_envs / config.frames_per_update
-            while update_debt >= 1:
-                update_debt -= 1
-                losses.append(agent.update(buffer.sample(config.batch_size, rng)))
-                if len(losses) == config.loss_window:
-                    loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
-                    losses.clear()
-        if frame >= next_eval:
-            next_eval += config.eval_every
-            score = evaluate_greedy(agent, config, eval_env)
-            eval_log.row(frame, f"{score['median_distance_m']:.3f}", f"{score['mean_distance_m']:.3f}", f"{score['crash_fraction']:.3f}")
-            rate = frame / (time.perf_counter() - start)
-            log(f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
-                f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s")
-        if frame >= next_ckpt:
-            next_ckpt += config.checkpoint_every
-            agent.save(out / f"ckpt_{frame:06d}.pt", frame)
-    agent.save(out / "final.pt", frame)
+    interrupted = False
+    try:
+        while frame < config.frames:
+            epsilon = epsilon_at(frame, config)
+            actions = agent.act(states, epsilon, rng)
+            t0 = time.perf_counter()
+            new_states, next_states, rewards, terminals, finished = envs.step(actions)
+            env_time += time.perf_counter() - t0
+            buffer.add(states, actions, rewards, next_states, terminals)
+            states = new_states
+            frame += envs.n_envs
+            for result in finished:
+                episodes += 1
+                best = max(best, result.distance_m)
+                episode_log.row(episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}")
+            if frame >= config.observe_frames:
+                update_debt += envs.n_envs / config.frames_per_update
+                while update_debt >= 1:
+                    update_debt -= 1
+                    losses.append(agent.update(buffer.sample(config.batch_size, rng)))
+                    if len(losses) == config.loss_window:
+                        loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
+                        losses.clear()
+            if frame >= next_eval:
+                next_eval += config.eval_every
+                score = evaluate_greedy(agent, config, eval_env)
+                eval_log.row(frame, f"{score['median_distance_m']:.3f}", f"{score['mean_distance_m']:.3f}", f"{score['crash_fraction']:.3f}")
+                rate = frame / (time.perf_counter() - start)
+                log(f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
+                    f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s")
+            if frame >= next_ckpt:
+                next_ckpt += config.checkpoint_every
+                agent.save(out / f"ckpt_{frame:06d}.pt", frame)
+    except KeyboardInterrupt:
+        # Ctrl-C keeps what was learnt: the agent so far and every log row written.
+        interrupted = True
+        agent.save(out / "interrupted.pt", frame)
+        log(f"interrupted at frame {frame}: saved {out / 'interrupted.pt'}")
+    if not interrupted:
+        agent.save(out / "final.pt", frame)
     for handle in (loss_log, episode_log, eval_log):
         handle.close()
     envs.close()
@@ -127,7 +135,8 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         "env_s": env_time,
         "env_frames_per_s": frame / max(env_time, 1e-9),
         "best_distance_m": best,
-        "final_checkpoint": str(out / "final.pt"),
+        "interrupted": interrupted,
+        "final_checkpoint": str(out / ("interrupted.pt" if interrupted else "final.pt")),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     try:
