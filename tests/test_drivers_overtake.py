@@ -25,8 +25,8 @@ CASES = [
     ("stationary_corner_inside", None, LANE_OUTER, CORNER, 16.0, "corner"),
     ("slow_straight_outside", 0.5, LANE_INNER, 24.5, 7.0, "straight"),
     ("slow_straight_inside", 0.5, LANE_OUTER, 24.5, 7.0, "straight"),
-    ("slow_corner_outside", 0.6, LANE_INNER, 23.0, 12.0, "corner"),
-    ("slow_corner_inside", 0.6, LANE_OUTER, 23.5, 12.0, "corner"),
+    ("slow_corner_outside", 0.6, LANE_INNER, 28.0, 12.0, "corner"),
+    ("slow_corner_inside", 0.6, LANE_OUTER, 28.0, 12.0, "corner"),
 ]
 
 

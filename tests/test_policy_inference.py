@@ -53,7 +53,8 @@ def test_act_equals_network_on_the_resized_stack(policy):
     for f in frames:
         out = policy.act(f)
     size = policy.config.input_size
-    small = [cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames]
+    top, bottom, left, right = (int(round(v * 160)) for v in policy.config.crop)  # the policy's view of the frame
+    small = [cv2.resize(f[top:bottom, left:right], (size, size), interpolation=cv2.INTER_AREA) for f in frames]
     stack = torch.from_numpy(np.stack([small[0], small[2], small[4]]))[None]
     with torch.inference_mode():
         expected = policy.model(stack)[0].numpy()

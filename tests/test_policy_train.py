@@ -11,7 +11,8 @@ from rc_testbed.policy.checkpoint import load_checkpoint, load_model
 from rc_testbed.policy.loader import GateViolation, WindowLoader
 from rc_testbed.policy.train import lr_at, split_episodes, train
 
-TINY = dict(input_size=64, widths=(6, 8, 8, 8, 8), hidden=16, lstm_hidden=8, dropout=0.1)
+# Whole frames: the synthetic images carry their labels anywhere in the frame.
+TINY = dict(input_size=64, widths=(6, 8, 8, 8, 8), hidden=16, lstm_hidden=8, dropout=0.1, crop=(0, 1, 0, 1))
 
 
 def tiny(arch, **kw):

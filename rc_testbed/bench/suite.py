@@ -32,8 +32,11 @@ def _env_rate(task_kwargs: dict, steps: int) -> float:
         env.close()
 
 
-def _closed_loop_rate(steps: int) -> tuple[float, float]:
-    """An untrained 3D-CNN (paper architecture, 160 px) driving lane_keep: (steps/s, policy ms p50)."""
+def _closed_loop_rate(steps: int, preset_name: str) -> tuple[float, float]:
+    """An untrained 3D-CNN driving overtake_straight (other car scripted): (steps/s, policy ms p50).
+
+    preset_name: "default" (the 160 px fisheye resized to 80 px) or "paper" (160 px input).
+    """
     from rc_testbed import suite
     from rc_testbed.deploy.loop import run_episode, timing_summary
     from rc_testbed.deploy.policies import CheckpointPolicy
@@ -43,9 +46,11 @@ def _closed_loop_rate(steps: int) -> tuple[float, float]:
 
     # Weights do not change the cost of a forward pass, so no checkpoint is needed.
     policy = CheckpointPolicy.__new__(CheckpointPolicy)
-    policy.driver = DrivingPolicy(build(preset("cnn3d")))
-    policy.name = "cnn3d:untrained"
-    env = suite.load("track", "lane_keep", task_kwargs={"random": 0, "pixels": True, "time_limit_s": 1e6})
+    policy.driver = DrivingPolicy(build(preset("cnn3d", preset_name)))
+    policy.name = f"cnn3d-{preset_name}:untrained"
+    # An untrained net may crash early; the rate is per control step either way (both cars simulated).
+    env = suite.load("track", "overtake_straight",
+                     task_kwargs={"random": 0, "pixels": True, "time_limit_s": 1e6, "end_on_overtake": False})
     try:
         trace = run_episode(env, policy, max_steps=steps)
     finally:
@@ -72,13 +77,16 @@ def run(quick: bool = False) -> list[Figure]:
     steps = 50 if quick else 250
     blind = _env_rate({}, steps * 4)
     pixels = _env_rate({"pixels": True}, steps)
-    loop_rate, policy_ms = _closed_loop_rate(steps)
+    loop_rate, policy_ms = _closed_loop_rate(steps, "default")
+    paper_rate, paper_ms = _closed_loop_rate(steps // 2, "paper")
     figures = [
         Figure("suite.lane_keep_steps_per_s", blind, "steps/s", f"no pixels; RTF {blind * CONTROL_DT_S:.1f}x"),
         Figure("suite.lane_keep_pixels_steps_per_s", pixels, "steps/s",
                f"160 px fisheye; RTF {pixels * CONTROL_DT_S:.2f}x; {pixels / blind:.3f} of no-pixels (same run)"),
         Figure("suite.closed_loop_cnn3d_steps_per_s", loop_rate, "steps/s",
-               f"fisheye + 3D-CNN act ({policy_ms:.1f} ms p50); RTF {loop_rate * CONTROL_DT_S:.2f}x (needs 1.0)"),
+               f"default 3D-CNN (80 px input), act {policy_ms:.1f} ms p50; RTF {loop_rate * CONTROL_DT_S:.2f}x (needs 1.0)"),
+        Figure("suite.closed_loop_cnn3d_paper_steps_per_s", paper_rate, "steps/s",
+               f"paper 3D-CNN (160 px input), act {paper_ms:.1f} ms p50; RTF {paper_rate * CONTROL_DT_S:.2f}x (needs 1.0)"),
     ]
     frames_per_s, rtf = _collection_rate(4.0 if quick else 12.0)
     figures.append(Figure("collect.overtake_frames_per_s", frames_per_s, "frames/s",

@@ -81,9 +81,14 @@ def _check_version(path: Path, attrs: dict) -> None:
         )
 
 
-def _resize_block(block: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
+def _resize_block(block: np.ndarray, size: tuple[int, int] | None, crop=None) -> np.ndarray:
+    if crop is not None:
+        from rc_testbed.policy.view import crop_box
+
+        r0, r1, c0, c1 = crop_box(block.shape[1], block.shape[2], crop)
+        block = block[:, r0:r1, c0:c1]
     if size is None or block.shape[1:3] == size:
-        return block
+        return np.ascontiguousarray(block)
     h, w = size
     # INTER_AREA averages source pixels: the right filter for down-sampling.
     return np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in block])
@@ -118,6 +123,7 @@ class Dataset:
     track: np.ndarray
     time_s: np.ndarray
     mode_names: dict[int, str] = field(default_factory=lambda: dict(schema.MODE_NAMES))
+    crop: tuple | None = None  # the crop applied to `images` while loading (None: whole frames)
 
     @property
     def num_frames(self) -> int:
@@ -143,11 +149,13 @@ class Dataset:
         return self.images[idx]
 
 
-def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True) -> Dataset:
+def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True, crop=None) -> Dataset:
     """Load a dataset folder into memory.
 
     image_size: None (as stored), an int (square) or (height, width) in pixels;
     frames are resized with cv2.INTER_AREA while loading.
+    crop: optional (top, bottom, left, right) fractions kept before the resize
+    (rc_testbed.policy.view), as a policy's `crop`.
     episodes: iterable of episode indices to load (default: all complete ones).
     load_images: False skips the image columns (fast, for summaries).
     """
@@ -199,7 +207,9 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
             raise _wrap(path, err) from err
 
     flat = {n: np.concatenate(v) for n, v in parts.items()}
-    images = _load_images(layout, size) if load_images else None
+    if crop is not None and size is None:
+        raise ValueError("crop needs an image_size to resize the crop to")
+    images = _load_images(layout, size, crop) if load_images else None
     return Dataset(
         dataset_dir=root,
         meta=meta,
@@ -218,10 +228,11 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
         pose=flat["pose"],
         track=flat["track"],
         time_s=flat["time_s"],
+        crop=None if crop is None else tuple(float(v) for v in crop),
     )
 
 
-def _load_images(layout: list, size: tuple[int, int] | None) -> np.ndarray:
+def _load_images(layout: list, size: tuple[int, int] | None, crop=None) -> np.ndarray:
     shapes = {hw for *_, hw in layout}
     if size is None and len(shapes) > 1:
         raise DatasetError(f"episodes store images of different sizes {sorted(shapes)}; pass image_size")
@@ -236,7 +247,7 @@ def _load_images(layout: list, size: tuple[int, int] | None) -> np.ndarray:
                 ds = f[f"{schema.car_group(c)}/images"]
                 for s in range(0, t, _READ_BLOCK):
                     block = ds[s: min(s + _READ_BLOCK, t)]
-                    out[pos + s: pos + s + len(block)] = _resize_block(block, size)
+                    out[pos + s: pos + s + len(block)] = _resize_block(block, size, crop)
         except (OSError, KeyError, ValueError, RuntimeError) as err:
             raise _wrap(path, err) from err
         pos += t

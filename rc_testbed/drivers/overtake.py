@@ -2,12 +2,12 @@
 
 Phases (mode in brackets):
   cruise      (lap)       no car ahead in my lane within `detect_range_m`: lane keeping.
-  approach    (overtake)  a car ahead in my lane and the free lane is clear: keep going,
-                          start the lane change once the bumper gap falls below
-                          trigger = change length + `trigger_margin_m`.
+  approach    (overtake)  a car ahead in my lane and the free lane is clear: slow to the
+                          approach speed, start the lane change once the bumper gap
+                          falls below trigger = change length + `trigger_margin_m`.
   follow      (follow)    a car ahead in my lane that I may not pass (passing disabled, or
                           the free lane occupied): adaptive cruise keeps a safe gap.
-  change_lane (overtake)  cosine lane change to the free lane, at the pass speed.
+  change_lane (overtake)  cosine lane change to the free lane, at the approach speed.
   pass        (overtake)  in the free lane at the pass speed (24 km/h in the paper) until
                           my rear bumper clears the passed car's front by the merge margin.
   merge_back  (overtake)  cosine lane change back to my lane; then cruise again.
@@ -47,9 +47,14 @@ class OvertakeConfig:
     lane_keeper: LaneKeeperConfig = field(default_factory=LaneKeeperConfig)
     pass_speed_mps: float = 6.67  # 24 km/h, the paper's top speed while overtaking
     detect_range_m: float = 15.0  # a car further ahead than this is ignored
-    change_duration_s: float = 1.1  # lane change length = speed * this (peak ~3.7 m/s^2 lateral)
+    # Approach and lane change at a moderate speed so the change starts close to the
+    # other car: in the 185 degree, 160 px fisheye a car 9 m ahead spans under 2 px,
+    # 4.5 m ahead about 3 px. A camera policy can only learn a cue it can see.
+    approach_speed_mps: float = 4.0
+    approach_closing_mps: float = 1.5  # ...but at least this much faster than a moving car ahead
+    change_duration_s: float = 0.9  # lane change length = speed * this (cosine: peak 5.5 m/s^2 lateral)
     min_change_length_m: float = 3.0
-    trigger_margin_m: float = 1.5  # the lane change ends about this far behind the other car
+    trigger_margin_m: float = 1.0  # the lane change ends about this far behind the other car
     merge_margin_m: float = 1.2  # bumper gap ahead of the passed car before merging back
     merge_headway_s: float = 0.3  # plus this times the passed car's speed
     follow_gap_m: float = 1.0  # adaptive cruise: desired gap = this + headway * other speed
@@ -141,6 +146,10 @@ class OvertakeDriver:
                                  self.config.min_change_length_m)
         self._change = LaneChange(ego.s_m, length, from_m, to_m)
 
+    def _approach_speed(self, blocker: CarState | None) -> float:
+        other = 0.0 if blocker is None else max(blocker.speed_mps, 0.0)
+        return max(self.config.approach_speed_mps, other + self.config.approach_closing_mps)
+
     def _update_phase(self, ego: CarState, others: Sequence[CarState]) -> None:
         c = self.config
         if self.phase in ("cruise", "approach", "follow"):
@@ -179,6 +188,9 @@ class OvertakeDriver:
         c, keeper = self.config, self.keeper
         if self.phase in ("cruise", "approach", "follow"):
             reference, v = self.own_m, keeper.target_speed(ego)
+            if self.phase == "approach":
+                blocker, _ = self._ahead(ego, others, self.own_m)
+                v = min(v, self._approach_speed(blocker))
             if self.phase == "follow":
                 blocker, gap = self._ahead(ego, others, self.own_m)
                 desired = c.follow_gap_m + c.follow_headway_s * max(blocker.speed_mps, 0.0)
@@ -192,5 +204,8 @@ class OvertakeDriver:
                 # CCW corners all turn left: the larger offset is the tighter path.
                 profile_d = max(change.from_m, change.to_m)
             v = keeper.target_speed(ego, profile_d, cruise_speed_mps=c.pass_speed_mps)
+            if self.phase == "change_lane" and self._change.from_m == self.own_m:
+                passing = next((o for o in others if o.index == self._passing), None)
+                v = min(v, self._approach_speed(passing))
         v = min(v, self._envelope(ego, others))
         return clean_output(keeper.steering(ego, reference), keeper.throttle(ego, v), self.mode, self.phase)

@@ -9,7 +9,9 @@ Two presets exist for every architecture:
   GPU preset: the 3D-CNN has about 37 M parameters, almost all in the dense layer.
 * `default` - a lighter network that trains in minutes on a 2-core CPU: 80 px input
   (the smallest size at which the five unpadded convolutions still leave a 3 x 3
-  map), half the paper's channels and a 128-unit dense layer. Same layer count,
+  map) taken from the forward 80 x 80 px of the 160 px fisheye (view.FORWARD_CROP:
+  a car ahead keeps its native size instead of being halved), half the paper's
+  channels and a 128-unit dense layer. Same layer count,
   kernels, strides and activations as the paper, so saliency and the Table I
   comparison keep their meaning; about 20x cheaper per sample than `paper`.
 
@@ -21,6 +23,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+
+from rc_testbed.policy.view import FORWARD_CROP, FULL_FRAME, validate_crop
 
 ARCHS = ("cnn2d", "cnn3d", "lrcn")
 PRESETS = ("default", "paper")
@@ -41,6 +45,9 @@ class PolicyConfig:
     n_frames:     frames per input stack (1 for cnn2d).
     frame_stride: dataset frames between consecutive stacked frames (>= 1).
     input_size:   model input side in pixels (square); camera frames are resized to it.
+    crop:         (top, bottom, left, right) fractions of the camera frame kept before
+                  the resize (view.py); (0, 1, 0, 1) is the whole frame, the default
+                  is the forward crop.
     widths:       output channels of the five conv layers (5x5 s2, 5x5 s2, 5x5 s2, 3x3 s1, 3x3 s1).
     hidden:       units of the dense layer after the flatten (cnn2d, cnn3d) or of the
                   per-frame feature fed to the LSTM (lrcn).
@@ -52,6 +59,7 @@ class PolicyConfig:
     n_frames: int = 3
     frame_stride: int = 1
     input_size: int = 80
+    crop: tuple[float, float, float, float] = FORWARD_CROP
     widths: tuple[int, ...] = (12, 16, 32, 32, 32)
     hidden: int = 128
     lstm_hidden: int = 64
@@ -74,6 +82,7 @@ class PolicyConfig:
         if self.hidden < 1 or self.lstm_hidden < 1:
             raise ValueError("hidden and lstm_hidden must be >= 1")
         object.__setattr__(self, "widths", tuple(int(w) for w in self.widths))
+        object.__setattr__(self, "crop", validate_crop(self.crop))
 
     @property
     def span(self) -> int:
@@ -83,6 +92,7 @@ class PolicyConfig:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["widths"] = list(self.widths)
+        d["crop"] = list(self.crop)
         return d
 
     @classmethod
@@ -94,6 +104,8 @@ class PolicyConfig:
         d = dict(d)
         if "widths" in d:
             d["widths"] = tuple(d["widths"])
+        # Checkpoints written before the crop existed saw the whole frame.
+        d["crop"] = tuple(d.get("crop", FULL_FRAME))
         return cls(**d)
 
 
@@ -110,9 +122,9 @@ def preset(arch: str, name: str = "default") -> PolicyConfig:
         raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
     n_frames = 1 if arch == "cnn2d" else 3  # Table I: 2D-CNN 1 stacked, 3D-CNN and LRCN 3 stacked
     if name == "paper":
-        return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX,
+        return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX, crop=FULL_FRAME,
                             widths=(24, 32, 64, 64, 64), hidden=1152, lstm_hidden=128, dropout=0.2)
-    return PolicyConfig(arch=arch, n_frames=n_frames)
+    return PolicyConfig(arch=arch, n_frames=n_frames, crop=FORWARD_CROP)
 
 
 @dataclass(frozen=True)

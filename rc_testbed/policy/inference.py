@@ -24,13 +24,12 @@ import torch
 
 from rc_testbed.policy.checkpoint import load_model
 from rc_testbed.policy.config import PolicyConfig
+from rc_testbed.policy.view import FULL_FRAME, prepare_frame
 
 
-def resize_frame(image: np.ndarray, size: int) -> np.ndarray:
-    """uint8 (H, W, 3) -> uint8 (size, size, 3) with cv2.INTER_AREA (the data reader's filter)."""
-    if image.shape[:2] == (size, size):
-        return image
-    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+def resize_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
+    """uint8 (H, W, 3) -> uint8 (size, size, 3): `crop`, then cv2.INTER_AREA (the data reader's filter)."""
+    return prepare_frame(image, size, crop)
 
 
 class DrivingPolicy:
@@ -81,7 +80,7 @@ class DrivingPolicy:
         image = np.asarray(image)
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"expected a uint8 (H, W, 3) camera frame, got {image.dtype} {image.shape}")
-        frame = resize_frame(image, self.config.input_size)
+        frame = resize_frame(image, self.config.input_size, self.config.crop)
         if not self._queue:
             self._queue.extend([frame] * self.config.span)
         else:

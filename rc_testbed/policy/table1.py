@@ -31,10 +31,11 @@ def run_table1(data, out_dir, epochs: int = 10, preset_name: str = "default", de
     datasets = {}
     rows = []
     for arch, pcfg in policies.items():
-        if pcfg.input_size not in datasets:
-            datasets[pcfg.input_size] = load_data(data, pcfg.input_size)
+        view = (pcfg.input_size, pcfg.crop)
+        if view not in datasets:
+            datasets[view] = load_data(data, pcfg.input_size, pcfg.crop)
         config = TrainConfig(policy=pcfg, epochs=epochs, seed=seed, min_history_frames=span, **train_kwargs)
-        m = train(config, datasets[pcfg.input_size], out / arch, device=device, verbose=verbose)
+        m = train(config, datasets[view], out / arch, device=device, verbose=verbose)
         paper = PAPER_TABLE1[arch]
         rows.append({"arch": arch, "name": NAMES[arch].format(n=pcfg.n_frames), "input_px": pcfg.input_size,
                      "r2_steering": m["r2_steering"], "r2_throttle": m["r2_throttle"],

@@ -52,14 +52,22 @@ def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int],
     return [e for e in episodes if e not in val], val
 
 
-def load_data(data, input_size: int):
-    """A dataset at the model's input size: `data` is a directory or an already opened dataset."""
+def load_data(data, input_size: int, crop=None):
+    """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset."""
     if isinstance(data, (str, Path)):
         from rc_testbed.data import open_dataset
-        return open_dataset(data, image_size=input_size)
+        return open_dataset(data, image_size=input_size, crop=crop)
     if data.images.shape[1:3] != (input_size, input_size):
         raise ValueError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
                          "open it with image_size=input_size")
+    from rc_testbed.policy.view import FULL_FRAME
+
+    def as_view(c):
+        return tuple(float(v) for v in (FULL_FRAME if c is None else c))
+
+    if as_view(getattr(data, "crop", None)) != as_view(crop):
+        raise ValueError(f"dataset images were loaded with crop {getattr(data, 'crop', None)}, the model wants {crop}; "
+                         "open it with crop=the policy's crop")
     return data
 
 
@@ -95,8 +103,12 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     dev = resolve_device(device)
     if config.num_threads:
         torch.set_num_threads(config.num_threads)
+    if dev.type == "cpu":
+        # Saturated tanh outputs and tiny gradients produce denormal floats, which
+        # made CPU epochs 10x slower (measured: 0.18 -> 2 s per batch); flush them to 0.
+        torch.set_flush_denormal(True)
     pcfg: PolicyConfig = config.policy
-    ds = load_data(data, pcfg.input_size)
+    ds = load_data(data, pcfg.input_size, pcfg.crop)
 
     # Split by episode; labels come from gated frames only (earlier frames may be inputs).
     train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed)

@@ -1,0 +1,44 @@
+"""What part of the camera frame a policy sees: an optional crop, then a resize to the input side.
+
+Pure functions shared by the data loader (training) and the policy (deployment),
+so both feed the network identical pixels.
+
+A crop is (top, bottom, left, right) as fractions of the frame's height and width.
+Why crop at all: the 185 degree fisheye spreads the world over its whole circle, so
+down-sampling the full 160 px frame to 80 px leaves a car 4 m ahead about 2 px
+wide. The forward crop FORWARD_CROP keeps the central 80 x 80 px (about +-46 degrees
+around the optical axis, horizon one fifth from the top) at its native resolution.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+FULL_FRAME = (0.0, 1.0, 0.0, 1.0)
+FORWARD_CROP = (0.4, 0.9, 0.25, 0.75)
+
+
+def validate_crop(crop) -> tuple[float, float, float, float]:
+    top, bottom, left, right = (float(v) for v in crop)
+    if not (0.0 <= top < bottom <= 1.0 and 0.0 <= left < right <= 1.0):
+        raise ValueError(f"crop must be (top, bottom, left, right) fractions with top < bottom, left < right, got {crop}")
+    return top, bottom, left, right
+
+
+def crop_box(height: int, width: int, crop) -> tuple[int, int, int, int]:
+    """Pixel rows [r0, r1) and columns [c0, c1) of `crop` in a height x width frame."""
+    top, bottom, left, right = validate_crop(crop)
+    r0, r1 = int(round(top * height)), int(round(bottom * height))
+    c0, c1 = int(round(left * width)), int(round(right * width))
+    return r0, max(r1, r0 + 1), c0, max(c1, c0 + 1)
+
+
+def prepare_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
+    """uint8 (H, W, 3) -> uint8 (size, size, 3): crop, then cv2.INTER_AREA resize (a copy-free no-op when possible)."""
+    if tuple(crop) != FULL_FRAME:
+        r0, r1, c0, c1 = crop_box(image.shape[0], image.shape[1], crop)
+        image = image[r0:r1, c0:c1]
+    if image.shape[:2] == (size, size):
+        return np.ascontiguousarray(image)
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
