@@ -27,9 +27,8 @@ def test_bad_crops_are_refused(crop):
 
 
 def test_presets_and_old_checkpoints():
-    assert preset("cnn3d").crop == FORWARD_CROP
-    assert preset("cnn3d", "paper").crop == FULL_FRAME  # the paper fed the whole image
-    legacy = PolicyConfig().to_dict()
+    assert preset("cnn3d").crop == preset("cnn3d", "paper").crop == FULL_FRAME  # the paper fed the whole image
+    legacy = PolicyConfig(crop=FORWARD_CROP).to_dict()
     del legacy["crop"]
     assert PolicyConfig.from_dict(legacy).crop == FULL_FRAME  # written before crops existed
 

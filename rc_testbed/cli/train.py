@@ -14,7 +14,9 @@ def register(subparsers) -> None:
     p.add_argument("--preset", default="default", choices=["default", "paper"],
                    help="default: 80 px, light (CPU); paper: 160 px, the paper's channels (GPU)")
     p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default: TrainConfig's)")
+    p.add_argument("--view", default="preset", choices=["preset", "full", "forward"],
+                   help="what the network sees: the preset's choice, the whole fisheye, or its forward crop")
     p.add_argument("--no-augment", action="store_true", help="no brightness/shift augmentation")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt")
     p.set_defaults(func=_main)
@@ -23,11 +25,18 @@ def register(subparsers) -> None:
 def _main(args) -> int:
     import json
 
+    import dataclasses
+
     from rc_testbed.policy.config import TrainConfig, preset
     from rc_testbed.policy.train import train
+    from rc_testbed.policy.view import FORWARD_CROP, FULL_FRAME
 
-    config = TrainConfig(policy=preset(args.arch, args.preset), epochs=args.epochs, batch_size=args.batch_size,
-                         lr=args.lr, augment=not args.no_augment, seed=args.seed)
+    policy = preset(args.arch, args.preset)
+    if args.view != "preset":
+        policy = dataclasses.replace(policy, crop=FULL_FRAME if args.view == "full" else FORWARD_CROP)
+    extra = {} if args.lr is None else {"lr": args.lr}
+    config = TrainConfig(policy=policy, epochs=args.epochs, batch_size=args.batch_size,
+                         augment=not args.no_augment, seed=args.seed, **extra)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
     print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_epoch", "val_episodes")}))
     return 0

@@ -21,14 +21,14 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """Sized to finish in about 15 minutes on a 2-core CPU machine."""
+    """Sized to finish in about 15 minutes on a 2-core CPU machine (about 25 min of driving)."""
 
-    episodes: int = 20
-    episode_seconds: float = 16.0
+    episodes: int = 80
+    episode_seconds: float = 20.0
     workers: int = 2
     epochs: int = 8
     trials: int = 10
-    tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner")
+    tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner", "lane_keep")
     seed: int = 0
     device: str = "auto"
 

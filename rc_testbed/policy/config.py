@@ -9,9 +9,10 @@ Two presets exist for every architecture:
   GPU preset: the 3D-CNN has about 37 M parameters, almost all in the dense layer.
 * `default` - a lighter network that trains in minutes on a 2-core CPU: 80 px input
   (the smallest size at which the five unpadded convolutions still leave a 3 x 3
-  map) taken from the forward 80 x 80 px of the 160 px fisheye (view.FORWARD_CROP:
-  a car ahead keeps its native size instead of being halved), half the paper's
-  channels and a 128-unit dense layer. Same layer count,
+  map), half the paper's channels and a 128-unit dense layer. Like the paper it
+  sees the whole fisheye. `crop=view.FORWARD_CROP` (train --view forward) keeps
+  only the forward 80 x 80 px at native resolution instead; measured on the same
+  80-episode set it kept lanes worse and overtook no better (README, Results). Same layer count,
   kernels, strides and activations as the paper, so saliency and the Table I
   comparison keep their meaning; about 20x cheaper per sample than `paper`.
 
@@ -24,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from rc_testbed.policy.view import FORWARD_CROP, FULL_FRAME, validate_crop
+from rc_testbed.policy.view import FULL_FRAME, validate_crop
 
 ARCHS = ("cnn2d", "cnn3d", "lrcn")
 PRESETS = ("default", "paper")
@@ -46,8 +47,7 @@ class PolicyConfig:
     frame_stride: dataset frames between consecutive stacked frames (>= 1).
     input_size:   model input side in pixels (square); camera frames are resized to it.
     crop:         (top, bottom, left, right) fractions of the camera frame kept before
-                  the resize (view.py); (0, 1, 0, 1) is the whole frame, the default
-                  is the forward crop.
+                  the resize (view.py); (0, 1, 0, 1), the default, is the whole frame.
     widths:       output channels of the five conv layers (5x5 s2, 5x5 s2, 5x5 s2, 3x3 s1, 3x3 s1).
     hidden:       units of the dense layer after the flatten (cnn2d, cnn3d) or of the
                   per-frame feature fed to the LSTM (lrcn).
@@ -59,7 +59,7 @@ class PolicyConfig:
     n_frames: int = 3
     frame_stride: int = 1
     input_size: int = 80
-    crop: tuple[float, float, float, float] = FORWARD_CROP
+    crop: tuple[float, float, float, float] = FULL_FRAME
     widths: tuple[int, ...] = (12, 16, 32, 32, 32)
     hidden: int = 128
     lstm_hidden: int = 64
@@ -124,7 +124,7 @@ def preset(arch: str, name: str = "default") -> PolicyConfig:
     if name == "paper":
         return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX, crop=FULL_FRAME,
                             widths=(24, 32, 64, 64, 64), hidden=1152, lstm_hidden=128, dropout=0.2)
-    return PolicyConfig(arch=arch, n_frames=n_frames, crop=FORWARD_CROP)
+    return PolicyConfig(arch=arch, n_frames=n_frames)
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ class TrainConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     epochs: int = 10
     batch_size: int = 64
-    lr: float = 2e-3
+    lr: float = 1e-3  # 2e-3 diverged in epoch 3 on an 80-episode set (validation R2 fell below 0)
     weight_decay: float = 1e-4
     warmup_frac: float = 0.1
     val_fraction: float = 0.2

@@ -3,11 +3,14 @@
 Pure functions shared by the data loader (training) and the policy (deployment),
 so both feed the network identical pixels.
 
-A crop is (top, bottom, left, right) as fractions of the frame's height and width.
-Why crop at all: the 185 degree fisheye spreads the world over its whole circle, so
-down-sampling the full 160 px frame to 80 px leaves a car 4 m ahead about 2 px
-wide. The forward crop FORWARD_CROP keeps the central 80 x 80 px (about +-46 degrees
-around the optical axis, horizon one fifth from the top) at its native resolution.
+A crop is (top, bottom, left, right) as fractions of the frame's height and width;
+policies see the whole frame by default, as in the paper. Why a crop exists: the
+185 degree fisheye spreads the world over its whole circle, so down-sampling the
+160 px frame to 80 px leaves a car 4 m ahead about 2 px wide. FORWARD_CROP keeps
+the central 80 x 80 px (about +-46 degrees around the optical axis, horizon one
+fifth from the top) at native resolution. Measured (README, Results): on the same
+data it overtook no better and kept lanes worse than the whole frame, which shows
+the near-field lane lines the crop cuts away.
 """
 
 from __future__ import annotations
