@@ -98,8 +98,9 @@ def test_trained_policy_looks_at_the_label_bar(tmp_path):
     from rc_testbed.policy.train import train
 
     ds = open_dataset(make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=50, image_size=32, seed=0), image_size=80)
-    # Whole frames: the label bar may lie outside the default forward crop.
-    config = TrainConfig(policy=dataclasses.replace(preset("cnn2d"), dropout=0.0, crop=(0, 1, 0, 1)), epochs=6, batch_size=16,
+    # Whole frames, explicitly: the label bar may lie anywhere in the frame.
+    # lr set here: the test is about saliency, not about the training defaults.
+    config = TrainConfig(policy=dataclasses.replace(preset("cnn2d"), dropout=0.0, crop=(0, 1, 0, 1)), epochs=6, batch_size=16, lr=2e-3,
                          augment=False, seed=0, num_threads=1)
     train(config, ds, tmp_path / "run", device="cpu", verbose=False)
     trained, _ = load_model(tmp_path / "run" / "checkpoint.pt")
