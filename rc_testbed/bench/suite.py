@@ -45,9 +45,7 @@ def _closed_loop_rate(steps: int, preset_name: str) -> tuple[float, float]:
     from rc_testbed.policy.models import build
 
     # Weights do not change the cost of a forward pass, so no checkpoint is needed.
-    policy = CheckpointPolicy.__new__(CheckpointPolicy)
-    policy.driver = DrivingPolicy(build(preset("cnn3d", preset_name)))
-    policy.name = f"cnn3d-{preset_name}:untrained"
+    policy = CheckpointPolicy(DrivingPolicy(build(preset("cnn3d", preset_name))), f"cnn3d-{preset_name}:untrained")
     # An untrained net may crash early; the rate is per control step either way (both cars simulated).
     env = suite.load("track", "overtake_straight",
                      task_kwargs={"random": 0, "pixels": True, "time_limit_s": 1e6, "end_on_overtake": False})

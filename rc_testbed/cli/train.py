@@ -23,9 +23,8 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
-    import json
-
     import dataclasses
+    import json
 
     from rc_testbed.policy.config import TrainConfig, preset
     from rc_testbed.policy.train import train

@@ -123,7 +123,7 @@ class Dataset:
     track: np.ndarray
     time_s: np.ndarray
     mode_names: dict[int, str] = field(default_factory=lambda: dict(schema.MODE_NAMES))
-    crop: tuple | None = None  # the crop applied to `images` while loading (None: whole frames)
+    crop: tuple = (0.0, 1.0, 0.0, 1.0)  # (top, bottom, left, right) kept of each frame while loading
 
     @property
     def num_frames(self) -> int:
@@ -228,7 +228,7 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
         pose=flat["pose"],
         track=flat["track"],
         time_s=flat["time_s"],
-        crop=None if crop is None else tuple(float(v) for v in crop),
+        crop=(0.0, 1.0, 0.0, 1.0) if crop is None else tuple(float(v) for v in crop),
     )
 
 

@@ -18,12 +18,17 @@ class CheckpointPolicy:
 
     needs_pixels = True
 
-    def __init__(self, path, device: str = "cpu"):
+    def __init__(self, driver, name: str):
+        self.driver = driver  # a rc_testbed.policy.inference.DrivingPolicy
+        self.name = name
+
+    @classmethod
+    def from_path(cls, path, device: str = "cpu") -> "CheckpointPolicy":
         from rc_testbed.policy.inference import DrivingPolicy
 
-        self.path = Path(path)
-        self.driver = DrivingPolicy.from_checkpoint(self.path, device=device)
-        self.name = f"{self.driver.config.arch}:{self.path.name}"
+        path = Path(path)
+        driver = DrivingPolicy.from_checkpoint(path, device=device)
+        return cls(driver, f"{driver.config.arch}:{path.name}")
 
     def reset(self) -> None:
         self.driver.reset()
@@ -89,4 +94,4 @@ def load_policy(spec: str, device: str = "cpu"):
         path = next((c for c in candidates if c.exists()), path / "best.pt")
     if not path.exists():
         raise FileNotFoundError(f"policy {spec!r} is neither 'expert' nor an existing checkpoint (looked for {path})")
-    return CheckpointPolicy(path, device=device)
+    return CheckpointPolicy.from_path(path, device=device)

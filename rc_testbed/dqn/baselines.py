@@ -77,8 +77,6 @@ def score_policies(
     for name, policy in policies.items():
         results = []
         for seed in seeds:
-            if hasattr(policy, "reseed"):
-                policy.reseed(int(seed))
             # A trained agent brings the action set it learnt with; baselines use `actions`.
             results.append(run_episode(env, policy, int(seed), getattr(policy, "actions", actions)))
         scores[name] = Score(name, results)

@@ -106,13 +106,21 @@ class VecArena:
             env.close()
 
 
-def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig()) -> EpisodeResult:
-    """One episode of `policy(state) -> action index` from episode seed `seed` (same seed, same world)."""
+def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), on_step=None) -> EpisodeResult:
+    """One episode of `policy(state) -> action index` from episode seed `seed` (same seed, same world).
+
+    A policy with `reseed(seed)` (the random baseline) is reseeded first; `on_step(env)`,
+    if given, is called before every step (play uses it to record video frames).
+    """
+    if hasattr(policy, "reseed"):
+        policy.reseed(int(seed))
     env.task.random.seed(seed)
     max_range = env.task.config.rangefinder_max_m
     ts = env.reset()
     total, steps = 0.0, 0
     while True:
+        if on_step is not None:
+            on_step(env)
         ts = env.step(action_to_command(policy(state_vector(ts.observation, max_range)), actions))
         total += ts.reward
         steps += 1

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rc_testbed.dqn.actions import ActionConfig, action_to_command
-from rc_testbed.dqn.env import EpisodeResult, make_env, state_vector
+from rc_testbed.dqn.actions import ActionConfig
+from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
 
 
 def load_policy(spec: str):
@@ -53,25 +53,15 @@ def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None
         option = mujoco.MjvOption()
         option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = True  # draw the three rays
         writer = imageio.get_writer(video, fps=fps, macro_block_size=1)
+
+    def record(env) -> None:
+        renderer.update_scene(physics.data.ptr, camera=camera_name, scene_option=option)
+        writer.append_data(renderer.render())
+
     results = []
     try:
         for k in range(episodes):
-            if hasattr(policy, "reseed"):
-                policy.reseed(seed + k)
-            env.task.random.seed(seed + k)
-            ts = env.reset()
-            total, steps = 0.0, 0
-            max_range = env.task.config.rangefinder_max_m
-            while True:
-                if renderer is not None:
-                    renderer.update_scene(physics.data.ptr, camera=camera_name, scene_option=option)
-                    writer.append_data(renderer.render())
-                ts = env.step(action_to_command(policy(state_vector(ts.observation, max_range)), actions))
-                total += ts.reward
-                steps += 1
-                if ts.last():
-                    break
-            results.append(EpisodeResult(seed + k, float(env.task.progress_m[0]), steps, env.task.status, total))
+            results.append(run_episode(env, policy, seed + k, actions, on_step=record if video else None))
             if writer is not None:  # a half-second black gap between episodes
                 for _ in range(fps // 2):
                     writer.append_data(np.zeros((size, size, 3), dtype=np.uint8))

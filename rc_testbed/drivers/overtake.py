@@ -104,6 +104,7 @@ class OvertakeDriver:
         self.phase = "cruise"
         self._change: LaneChange | None = None
         self._passing: int | None = None  # index of the car being passed
+        self._blocker: tuple[CarState | None, float] = (None, np.inf)  # car ahead in my lane, its gap
 
     # -- perception on track coordinates ---------------------------------------------------
 
@@ -153,7 +154,7 @@ class OvertakeDriver:
     def _update_phase(self, ego: CarState, others: Sequence[CarState]) -> None:
         c = self.config
         if self.phase in ("cruise", "approach", "follow"):
-            blocker, gap = self._ahead(ego, others, self.own_m)
+            blocker, gap = self._blocker = self._ahead(ego, others, self.own_m)
             if blocker is None:
                 self.phase = "cruise"
                 return
@@ -188,11 +189,10 @@ class OvertakeDriver:
         c, keeper = self.config, self.keeper
         if self.phase in ("cruise", "approach", "follow"):
             reference, v = self.own_m, keeper.target_speed(ego)
+            blocker, gap = self._blocker  # found by _update_phase for this same state
             if self.phase == "approach":
-                blocker, _ = self._ahead(ego, others, self.own_m)
                 v = min(v, self._approach_speed(blocker))
             if self.phase == "follow":
-                blocker, gap = self._ahead(ego, others, self.own_m)
                 desired = c.follow_gap_m + c.follow_headway_s * max(blocker.speed_mps, 0.0)
                 v = min(v, max(blocker.speed_mps + c.follow_gain_1ps * (gap - desired), 0.0))
         else:

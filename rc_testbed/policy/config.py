@@ -9,12 +9,14 @@ Two presets exist for every architecture:
   GPU preset: the 3D-CNN has about 37 M parameters, almost all in the dense layer.
 * `default` - a lighter network that trains in minutes on a 2-core CPU: 80 px input
   (the smallest size at which the five unpadded convolutions still leave a 3 x 3
-  map), half the paper's channels and a 128-unit dense layer. Like the paper it
-  sees the whole fisheye. `crop=view.FORWARD_CROP` (train --view forward) keeps
-  only the forward 80 x 80 px at native resolution instead; measured on the same
-  80-episode set it kept lanes worse and overtook no better (README, Results). Same layer count,
+  map), half the paper's channels and a 128-unit dense layer. Same layer count,
   kernels, strides and activations as the paper, so saliency and the Table I
   comparison keep their meaning; about 20x cheaper per sample than `paper`.
+
+Both presets see the whole fisheye, as the paper did. `crop=view.FORWARD_CROP`
+(`train --view forward`) keeps only the forward 80 x 80 px at native resolution;
+measured on the same 80-episode set it kept lanes worse and overtook no better
+(README, Results).
 
 Frame stacks: `n_frames` frames, `frame_stride` dataset frames apart (the dataset
 runs at 25 Hz, so stride 1 is 40 ms between frames), oldest first.
@@ -122,7 +124,7 @@ def preset(arch: str, name: str = "default") -> PolicyConfig:
         raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
     n_frames = 1 if arch == "cnn2d" else 3  # Table I: 2D-CNN 1 stacked, 3D-CNN and LRCN 3 stacked
     if name == "paper":
-        return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX, crop=FULL_FRAME,
+        return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX,
                             widths=(24, 32, 64, 64, 64), hidden=1152, lstm_hidden=128, dropout=0.2)
     return PolicyConfig(arch=arch, n_frames=n_frames)
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 from collections import deque
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 

@@ -60,13 +60,12 @@ def load_data(data, input_size: int, crop=None):
     if data.images.shape[1:3] != (input_size, input_size):
         raise ValueError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
                          "open it with image_size=input_size")
-    from rc_testbed.policy.view import FULL_FRAME
+    from rc_testbed.policy.view import FULL_FRAME, validate_crop
 
-    def as_view(c):
-        return tuple(float(v) for v in (FULL_FRAME if c is None else c))
-
-    if as_view(getattr(data, "crop", None)) != as_view(crop):
-        raise ValueError(f"dataset images were loaded with crop {getattr(data, 'crop', None)}, the model wants {crop}; "
+    loaded = validate_crop(getattr(data, "crop", FULL_FRAME))  # in-memory test arrays carry whole frames
+    wanted = validate_crop(FULL_FRAME if crop is None else crop)
+    if loaded != wanted:
+        raise ValueError(f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
                          "open it with crop=the policy's crop")
     return data
 
