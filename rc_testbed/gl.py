@@ -209,3 +209,29 @@ def apply_render_quality(model: mujoco.MjModel, quality: str | RenderQuality) ->
     if not q.reflections:
         model.mat_reflectance[:] = 0.0
     return model
+
+
+def skip_sky_mipmaps(con: mujoco.MjrContext, model: mujoco.MjModel, px_per_90deg: float) -> bool:
+    """Sample the skybox bilinearly instead of trilinearly when mipmaps cannot matter.
+
+    llvmpipe pays for the second mip level on every sky pixel of every pass (a
+    fisheye draws the sky five times: ~12 % of its frame). A skybox cube face holds
+    `tex_width` texels over 90 degrees; when that is at most 1.5 texels per
+    rendered pixel, bilinear sampling reads the same texels the first mip level
+    would, and the image changes by at most one intensity level. Larger skies keep
+    their mipmaps (no aliasing). Call with `con`'s GL context current; returns
+    whether anything changed.
+    """
+    from OpenGL import GL
+
+    changed = False
+    for i in range(con.ntexture):
+        if con.textureType[i] != mujoco.mjtTexture.mjTEXTURE_SKYBOX:
+            continue
+        if model.tex_width[i] > 1.5 * px_per_90deg:
+            continue
+        GL.glBindTexture(GL.GL_TEXTURE_CUBE_MAP, int(con.texture[i]))
+        GL.glTexParameteri(GL.GL_TEXTURE_CUBE_MAP, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR)
+        GL.glBindTexture(GL.GL_TEXTURE_CUBE_MAP, 0)
+        changed = True
+    return changed

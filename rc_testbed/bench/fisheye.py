@@ -14,6 +14,7 @@ import copy
 import time
 
 import mujoco
+import numpy as np
 
 from rc_testbed import gl
 from rc_testbed.bench import Figure
@@ -56,17 +57,26 @@ def frames_per_second(render, seconds: float, warmup: int = 3) -> float:
             return n / elapsed
 
 
+def pinhole_frame(model, data, camera: str, size_px: int, quality: str):
+    """(render, close): one mujoco.Renderer frame at `camera`, with the same quality settings as the fisheye."""
+    model = gl.apply_render_quality(copy.copy(model), quality)
+    renderer = mujoco.Renderer(model, size_px, size_px)
+    gl.apply_scene_quality(renderer.scene, quality)
+
+    def frame():
+        renderer.update_scene(data, camera)
+        return renderer.render()
+
+    return frame, renderer.close
+
+
 def pinhole_fps(model, data, camera: str, size_px: int, quality: str, seconds: float) -> float:
     """mujoco.Renderer frames/s at `camera`, with the same quality settings as the fisheye."""
-    model = gl.apply_render_quality(copy.copy(model), quality)
-    with mujoco.Renderer(model, size_px, size_px) as renderer:
-        gl.apply_scene_quality(renderer.scene, quality)
-
-        def frame():
-            renderer.update_scene(data, camera)
-            return renderer.render()
-
+    frame, close = pinhole_frame(model, data, camera, size_px, quality)
+    try:
         return frames_per_second(frame, seconds)
+    finally:
+        close()
 
 
 def fisheye_fps(model, data, mounts, lens: FisheyeLens, quality: str, seconds: float) -> float:
@@ -75,26 +85,52 @@ def fisheye_fps(model, data, mounts, lens: FisheyeLens, quality: str, seconds: f
         return frames_per_second(lambda: cam.render(data), seconds)
 
 
+def interleaved_fps(renders: dict, seconds: float, rounds: int = 7) -> dict:
+    """Median frames/s of each render callable over `rounds` rounds that take turns.
+
+    A shared machine's speed drifts over seconds; measuring each candidate in
+    turn, many times, and taking medians keeps their ratio honest.
+    """
+    for render in renders.values():
+        frames_per_second(render, 0.0, warmup=3)
+    rates = {name: [] for name in renders}
+    for _ in range(rounds):
+        for name, render in renders.items():
+            rates[name].append(frames_per_second(render, seconds / rounds, warmup=1))
+    return {name: float(np.median(r)) for name, r in rates.items()}
+
+
 def run(quick: bool = False) -> list[Figure]:
-    seconds = 0.5 if quick else 2.0
+    seconds = 0.5 if quick else 3.0
     model, data, label = bench_scene()
     lens = FisheyeLens(size=160, fov_deg=185.0)
     note = f"{label}, 160x160, {gl.backend_info().summary()}"
-    pin = pinhole_fps(model, data, MOUNTS[0], 160, "fast", seconds)
-    one = fisheye_fps(model, data, MOUNTS[:1], lens, "fast", seconds)
-    two = fisheye_fps(model, data, MOUNTS, lens, "fast", seconds)
+    pin_frame, pin_close = pinhole_frame(model, data, MOUNTS[0], 160, "fast")
+    with (
+        FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast") as one_cam,
+        FisheyeRenderer(model, list(MOUNTS), lens=lens, quality="fast") as two_cams,
+    ):
+        try:
+            fps = interleaved_fps(
+                {"pin": pin_frame, "one": lambda: one_cam.render(data), "two": lambda: two_cams.render(data)},
+                seconds,
+            )
+        finally:
+            pin_close()
+    pin, one, two = fps["pin"], fps["one"], fps["two"]
+    rounds = "medians of 7 interleaved rounds"
     figures = [
-        Figure("fisheye.pinhole_fps", pin, "frames/s", f"mujoco.Renderer, quality=fast; {note}"),
-        Figure("fisheye.one_mount_fps", one, "frames/s", "185 deg, 5 cube faces, quality=fast"),
+        Figure("fisheye.pinhole_fps", pin, "frames/s", f"mujoco.Renderer, quality=fast; {note}; {rounds}"),
+        Figure("fisheye.one_mount_fps", one, "frames/s", "185 deg, 5 cube faces, culled, quality=fast"),
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
         Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
     ]
     if not quick:
         # Shadows + reflections + 4x MSAA: the "quality" preset, for the docstring of rc_testbed.gl.
-        q_pin = pinhole_fps(model, data, MOUNTS[0], 160, "quality", seconds)
-        q_one = fisheye_fps(model, data, MOUNTS[:1], lens, "quality", seconds)
+        q_pin = pinhole_fps(model, data, MOUNTS[0], 160, "quality", seconds / 3)
+        q_one = fisheye_fps(model, data, MOUNTS[:1], lens, "quality", seconds / 3)
         figures += [
             Figure("fisheye.pinhole_fps_quality", q_pin, "frames/s", "shadows, reflections, 4x MSAA"),
-            Figure("fisheye.one_mount_fps_quality", q_one, "frames/s", "shadows, reflections, 4x MSAA"),
+            Figure("fisheye.one_mount_fps_quality", q_one, "frames/s", "shadows, reflections, 4x MSAA (no culling)"),
         ]
     return figures

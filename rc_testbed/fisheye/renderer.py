@@ -7,6 +7,8 @@ and one cv2.remap through precomputed tables resamples it into all fisheye
 images. On llvmpipe the per-call overhead and the readback dominate small
 images, so batching every face of every mount into one buffer is what keeps a
 185 deg fisheye near the cost of a single pinhole frame (see rc_testbed.bench.fisheye).
+Each face also skips the geoms wholly outside its frustum (rc_testbed.fisheye.culling),
+which leaves the image unchanged and saves the draws no face would show.
 """
 
 from __future__ import annotations
@@ -18,8 +20,15 @@ import mujoco
 import numpy as np
 
 from rc_testbed import gl
-from rc_testbed.fisheye import cube
+from rc_testbed.fisheye import cube, culling
+from rc_testbed.fisheye.geom_table import geom_table
 from rc_testbed.fisheye.lens import FisheyeLens
+
+
+# Plain ints: numpy compares against pybind11 enums ~100x slower.
+_NO_GEOM = int(mujoco.mjtGeom.mjGEOM_NONE)
+_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+_OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 def camera_names(model: mujoco.MjModel) -> list[str]:
@@ -50,6 +59,10 @@ class FisheyeRenderer:
     The mount camera's frame is the lens frame (looking along its -z, +y up);
     its fovy is ignored. The model is not modified: quality settings go to the
     renderer's own scene and GL context. Use as a context manager or call close().
+
+    `cull` skips, per face, the model geoms that lie wholly outside the face's
+    frustum; it never changes the image, and it switches itself off while the
+    scene draws shadows or reflections (which can bring off-screen geoms into view).
     """
 
     def __init__(
@@ -60,6 +73,7 @@ class FisheyeRenderer:
         quality: str = "fast",
         face_px: int | None = None,
         max_geom: int = 10000,
+        cull: bool = True,
     ) -> None:
         self._gl_context = None
         self._mjr_context = None
@@ -81,8 +95,12 @@ class FisheyeRenderer:
         self._atlas_rect = mujoco.MjrRect(0, 0, self._atlas_w, self._atlas_h)
         # Face orientations per viewport, in the mount frame: (V, 2, 3) [forward, up].
         self._face_axes = np.array([[vp.face.forward, vp.face.up] for vp in self._viewports])
+        self._face_mounts = np.array([vp.mount for vp in self._viewports])
+        self.cull = bool(cull)
+        self._frusta_key = None
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._geom_table = geom_table(self._scene)
         gl.apply_scene_quality(self._scene, self.quality)
         self._option = mujoco.MjvOption()
         self._camera = mujoco.MjvCamera()
@@ -108,6 +126,7 @@ class FisheyeRenderer:
         if con.offWidth < self._atlas_w or con.offHeight < self._atlas_h:
             mujoco.mjr_resizeOffscreen(max(con.offWidth, self._atlas_w), max(con.offHeight, self._atlas_h), con)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        gl.skip_sky_mipmaps(con, model, self.face_px)
         if con.offWidth < self._atlas_w or con.offHeight < self._atlas_h:
             raise RuntimeError(
                 f"offscreen buffer is {con.offWidth}x{con.offHeight} px but the fisheye atlas needs "
@@ -137,15 +156,28 @@ class FisheyeRenderer:
         # World-frame forward/up of every face: mount rotation times face axes.
         rot = data.cam_xmat[self._cam_ids].reshape(-1, 3, 3)  # (M, 3, 3), columns = camera axes
         pos = data.cam_xpos[self._cam_ids]
+        forward = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 0])  # (V, 3)
+        up = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 1])
+        culled = self._face_geom_types(rot, pos, near, far)
+        own_types, face_types = culled if culled is not None else (None, None)
+        try:
+            self._render_faces(scene, pos, forward, up, near, far, face_types)
+        finally:
+            if own_types is not None:
+                self._set_geom_types(own_types)  # leave the scene as mjv_updateScene made it
+        mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
+        return self._atlas
+
+    def _render_faces(self, scene, pos, forward, up, near, far, face_types) -> None:
+        """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
         gl_cams = (scene.camera[0], scene.camera[1])
-        for vp, rect, axes in zip(self._viewports, self._rects, self._face_axes):
+        for v, (vp, rect) in enumerate(zip(self._viewports, self._rects)):
             f = vp.face
-            fwd, up = rot[vp.mount] @ axes[0], rot[vp.mount] @ axes[1]
             for c in gl_cams:
                 # Both eyes get the same camera: mjr_render averages them in mono.
                 c.pos[:] = pos[vp.mount]
-                c.forward[:] = fwd
-                c.up[:] = up
+                c.forward[:] = forward[v]
+                c.up[:] = up[v]
                 c.frustum_near = near
                 c.frustum_far = far
                 c.frustum_bottom = f.b0 * near
@@ -153,9 +185,81 @@ class FisheyeRenderer:
                 c.frustum_center = 0.5 * (f.a0 + f.a1) * near
                 c.frustum_width = 0.5 * (f.a1 - f.a0) * near
                 c.orthographic = 0
+            if face_types is not None:
+                self._set_geom_types(face_types[v])
             mujoco.mjr_render(rect, scene, self._mjr_context)
-        mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
-        return self._atlas
+
+    def _face_frusta(self, near: float, far: float):
+        """Frustum planes and corners of one mount's faces, in the mount frame (cached)."""
+        if self._frusta_key != (near, far):
+            faces = [vp.face for vp in self._viewports if vp.mount == 0]
+            forward = np.array([f.forward for f in faces], float)
+            up = np.array([f.up for f in faces], float)
+            extents = np.array([[f.a0, f.a1, f.b0, f.b1] for f in faces], float)
+            normals, offsets = culling.frustum_planes(forward, up, extents, near, far)
+            corners = culling.frustum_corners(forward, up, extents, near, far)
+            self._frusta = (normals, offsets, corners)
+            self._frusta_key = (near, far)
+        return self._frusta
+
+    def _scene_geom_fields(self) -> tuple[np.ndarray, ...]:
+        """(type, objtype, objid, pos (G, 3), mat (G, 9), modelrbound) of the scene's current geoms."""
+        n = self._scene.ngeom
+        if self._geom_table is not None:
+            t = self._geom_table[:n]
+            return t["type"], t["objtype"], t["objid"], t["pos"], t["mat"], t["modelrbound"]
+        geoms = self._scene.geoms[:n]  # slow path: one wrapper per geom
+        return (
+            np.array([g.type for g in geoms], np.int32),
+            np.array([g.objtype for g in geoms], np.int32),
+            np.array([g.objid for g in geoms], np.int32),
+            np.array([g.pos for g in geoms], np.float32).reshape(n, 3),
+            np.array([g.mat for g in geoms], np.float32).reshape(n, 9),
+            np.array([g.modelrbound for g in geoms], np.float32),
+        )
+
+    def _face_geom_types(self, rot, pos, near: float, far: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the scene's geom types (ngeom,), the types to draw each viewport with (V, ngeom)).
+
+        mjGEOM_NONE where a face cannot show a geom, else the geom's own type; None when not culling.
+        """
+        scene = self._scene
+        flags = scene.flags
+        if (
+            not self.cull
+            or flags[mujoco.mjtRndFlag.mjRND_SHADOW]
+            or flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
+            or scene.enabletransform
+        ):
+            return None
+        types, objtypes, objids, centres, mats, rbounds = self._scene_geom_fields()
+        # Only the model's own geoms are culled (bounded by modelrbound about pos, or
+        # a plane); decorations, sites and the rest are always drawn.
+        model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
+        plane_idx = np.flatnonzero(model_geom & (types == _PLANE))
+        sphere_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
+        # The scene stores float32: pad the bounds by far more than its rounding.
+        radii = rbounds[sphere_idx].astype(float) * (1.0 + 1e-4) + 1e-6 * far
+        sphere_centres = centres[sphere_idx].astype(float)
+        plane_points = centres[plane_idx].astype(float)
+        plane_normals = mats[plane_idx][:, [2, 5, 8]].astype(float)  # row-major 3x3: the z column
+        normals, offsets, corners = self._face_frusta(near, far)
+        n_faces = normals.shape[0]
+        seen = np.ones((len(self._viewports), len(types)), bool)
+        for m in range(len(self._cam_ids)):
+            rows = slice(m * n_faces, (m + 1) * n_faces)  # viewports are laid out mount by mount
+            # World -> mount frame: rot's columns are the mount's axes.
+            seen[rows, sphere_idx] = culling.spheres_visible(normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii)
+            seen[rows, plane_idx] = culling.planes_visible(corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m])
+        return types.copy(), np.where(seen, types, _NO_GEOM).astype(np.int32)
+
+    def _set_geom_types(self, types: np.ndarray) -> None:
+        """Write `types` (ngeom,) into the scene's geoms (mjr_render draws nothing for mjGEOM_NONE)."""
+        if self._geom_table is not None:
+            self._geom_table["type"][: len(types)] = types
+            return
+        for g, t in zip(self._scene.geoms, types.tolist()):  # slow path: one wrapper per geom
+            g.type = t
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Fisheye images of all mounts for `data`: uint8 (len(mounts), size, size, 3), row 0 at the top."""

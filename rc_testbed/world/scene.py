@@ -131,7 +131,9 @@ def _add_sky_and_light(spec: mujoco.MjSpec) -> None:
     sky.builtin = mujoco.mjtBuiltin.mjBUILTIN_GRADIENT
     sky.rgb1 = [0.55, 0.65, 0.80]
     sky.rgb2 = [0.15, 0.15, 0.18]
-    sky.width = sky.height = 256
+    # 128 texels over 90 deg: a smooth gradient needs no more, and at about one
+    # texel per fisheye-face pixel the renderer can skip the sky's mipmaps.
+    sky.width = sky.height = 128
     light = spec.worldbody.add_light()
     light.name = "sun"
     light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL

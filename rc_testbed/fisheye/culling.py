@@ -1,0 +1,83 @@
+"""Which scene geoms a cube face can see: conservative frustum culling (pure numpy, no GL).
+
+mjr_render draws every geom of the scene in every pass; on llvmpipe each drawn
+geom costs vertex work and, if it is near the camera, a lot of fill, so five
+cube faces pay five times for geoms that most faces never show (the car's own
+body under the camera, the other car, the floor seen from the up face).
+These tests only ever say "invisible" when a geom's bounding volume lies wholly
+outside a face's frustum, so skipping those geoms leaves the image unchanged.
+They ignore shadows and reflections, which can bring off-screen geoms on screen:
+callers must not cull when either is on.
+
+Everything is in the mount camera's frame (origin at the camera, +x right, +y up,
+looking along -z), where the faces never move: the frusta are computed once and
+each frame only the geoms are brought into that frame. A face is given, as in
+cube.Face, by its forward and up unit vectors, its extent in tan units (a0, a1
+along right = forward x up; b0, b1 along up) and the near and far distances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def frustum_planes(
+    forward: np.ndarray, up: np.ndarray, extents: np.ndarray, near: float, far: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Outward unit normals (F, 6, 3) and offsets (F, 6) of each face's frustum planes.
+
+    A point q is outside plane k of face f when normals[f, k] . q + offsets[f, k] > 0;
+    a sphere of radius rho is wholly outside when that exceeds rho.
+    `forward`, `up`: (F, 3); `extents`: (F, 4) rows (a0, a1, b0, b1).
+    """
+    forward, up = np.asarray(forward, float), np.asarray(up, float)
+    right = np.cross(forward, up)
+    a0, a1, b0, b1 = (np.asarray(extents, float)[:, i : i + 1] for i in range(4))
+    # The side plane x = a z (x along right, z along forward) has outward normal
+    # (right - a forward) / sqrt(1 + a^2) on the right edge, the negation on the left.
+    sides = [
+        (right - a1 * forward) / np.sqrt(1.0 + a1**2),
+        (a0 * forward - right) / np.sqrt(1.0 + a0**2),
+        (up - b1 * forward) / np.sqrt(1.0 + b1**2),
+        (b0 * forward - up) / np.sqrt(1.0 + b0**2),
+        -forward,  # nearer than the near plane
+        forward,  # beyond the far plane
+    ]
+    normals = np.stack(sides, axis=1)  # (F, 6, 3)
+    offsets = np.zeros(normals.shape[:2])
+    offsets[:, 4] = near
+    offsets[:, 5] = -far
+    return normals, offsets
+
+
+def spheres_visible(normals: np.ndarray, offsets: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(F, G) bool: may sphere g (centre (G, 3) in the mount frame, radius (G,)) appear in face f?"""
+    f, k, _ = normals.shape
+    dist = normals.reshape(f * k, 3) @ np.asarray(centres, float).T + offsets.reshape(f * k, 1)  # (F*6, G)
+    outside = dist.reshape(f, k, -1) > np.asarray(radii, float)
+    return ~outside.any(axis=1)
+
+
+def frustum_corners(forward: np.ndarray, up: np.ndarray, extents: np.ndarray, near: float, far: float) -> np.ndarray:
+    """(F, 8, 3) corners of each face's frustum (near four, then far four)."""
+    forward, up = np.asarray(forward, float), np.asarray(up, float)
+    right = np.cross(forward, up)
+    extents = np.asarray(extents, float)
+    a = extents[:, [0, 1, 1, 0]]  # (F, 4) corner tan coordinates, going round
+    b = extents[:, [2, 2, 3, 3]]
+    rays = forward[:, None, :] + a[..., None] * right[:, None, :] + b[..., None] * up[:, None, :]  # (F, 4, 3)
+    return np.concatenate([near * rays, far * rays], axis=1)
+
+
+def planes_visible(corners: np.ndarray, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(F, P) bool: may the plane through points[p] with normal normals[p] appear in face f?
+
+    Planes are treated as infinite (a finite MuJoCo plane lies inside its infinite
+    one, so this is conservative): visible unless all eight frustum corners lie
+    strictly on one side.
+    """
+    points, normals = np.asarray(points, float), np.asarray(normals, float)
+    f = corners.shape[0]
+    side = (corners.reshape(f * 8, 3) @ normals.T - np.sum(points * normals, axis=1)).reshape(f, 8, -1)
+    return ~((side > 0).all(axis=1) | (side < 0).all(axis=1))
+

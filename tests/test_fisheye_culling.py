@@ -1,0 +1,205 @@
+"""Per-face culling: conservative against brute force, and the rendered image never changes."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import rc_testbed  # noqa: F401  (selects EGL before MuJoCo's GL module loads)
+from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer, cube, culling
+from rc_testbed.fisheye.geom_table import geom_table
+
+NEAR, FAR = 0.05, 20.0
+
+
+def _faces():
+    faces = cube.make_faces(FisheyeLens(), cube.default_face_px(FisheyeLens()))
+    forward = np.array([f.forward for f in faces], float)
+    up = np.array([f.up for f in faces], float)
+    extents = np.array([[f.a0, f.a1, f.b0, f.b1] for f in faces], float)
+    return faces, forward, up, extents
+
+
+def _inside(points: np.ndarray, forward, up, extents) -> np.ndarray:
+    """(F, P) reference: is each point strictly inside each face's frustum (tan-angle test)?"""
+    right = np.cross(forward, up)
+    z, x, y = forward @ points.T, right @ points.T, up @ points.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = x / z, y / z
+    return (
+        (z > NEAR) & (z < FAR)
+        & (a > extents[:, :1]) & (a < extents[:, 1:2]) & (b > extents[:, 2:3]) & (b < extents[:, 3:4])
+    )
+
+
+def test_spheres_are_only_culled_when_wholly_outside():
+    _, forward, up, extents = _faces()
+    normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
+    rng = np.random.default_rng(0)
+    centres = rng.uniform(-3, 3, (400, 3))
+    radii = rng.uniform(0.01, 1.0, 400)
+    visible = culling.spheres_visible(normals, offsets, centres, radii)
+    # Sample each sphere's volume: a culled sphere may have no sample inside the face.
+    samples = rng.normal(size=(400, 300, 3))
+    samples *= (rng.uniform(0, 1, (400, 300, 1)) ** (1 / 3)) / np.linalg.norm(samples, axis=2, keepdims=True)
+    points = centres[:, None, :] + radii[:, None, None] * samples
+    inside = _inside(points.reshape(-1, 3), forward, up, extents).reshape(len(forward), 400, 300).any(axis=2)
+    assert not (inside & ~visible).any(), "a sphere with points inside a face was culled"
+    # And the test is useful: most spheres wholly outside a face are culled from it.
+    assert (~visible).sum() > 0.5 * (~inside).sum()
+
+
+def test_sphere_cases_by_hand():
+    faces, forward, up, extents = _faces()
+    normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
+    front = [f.name for f in faces].index("front")
+    up_face = [f.name for f in faces].index("up")
+    on_axis = np.array([[0.0, 0.0, -2.0]])
+    behind = np.array([[0.0, 0.0, 2.0]])
+    assert culling.spheres_visible(normals, offsets, on_axis, np.array([0.1]))[front, 0]
+    assert not culling.spheres_visible(normals, offsets, on_axis, np.array([0.1]))[up_face, 0]
+    assert not culling.spheres_visible(normals, offsets, behind, np.array([0.1])).any()
+    # Straddling the camera: a big sphere around the eye is in every face.
+    assert culling.spheres_visible(normals, offsets, behind, np.array([2.5])).all()
+
+
+def test_floor_is_culled_only_where_it_cannot_appear():
+    faces, forward, up, extents = _faces()
+    corners = culling.frustum_corners(forward, up, extents, NEAR, FAR)
+    names = [f.name for f in faces]
+    # Camera frame: +y up; a floor 0.2 m below the camera, facing up.
+    seen = culling.planes_visible(corners, np.array([[0.0, -0.2, 0.0]]), np.array([[0.0, 1.0, 0.0]]))[:, 0]
+    assert not seen[names.index("up")]
+    assert seen[names.index("down")] and seen[names.index("front")]
+    # A plane beyond the far distance is in no face.
+    far_plane = culling.planes_visible(corners, np.array([[0.0, -2 * FAR, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    assert not far_plane.any()
+
+
+def _cluttered_scene() -> mujoco.MjModel:
+    """Geoms in every direction around a camera, many straddling the cube-face borders."""
+    rng = np.random.default_rng(1)
+    geoms = []
+    for i in range(60):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        pos = d * rng.uniform(0.3, 3.0)
+        kind = ("sphere", "box", "capsule", "cylinder", "ellipsoid")[i % 5]
+        rgb = rng.uniform(0.2, 1.0, 3)
+        geoms.append(
+            f'<geom type="{kind}" size="0.08 0.05 0.12" pos="{pos[0]:.4f} {pos[1]:.4f} {pos[2]:.4f}" '
+            f'euler="{rng.uniform(0, 180):.1f} {rng.uniform(0, 180):.1f} 0" rgba="{rgb[0]:.3f} {rgb[1]:.3f} {rgb[2]:.3f} 1"/>'
+        )
+    xml = f"""
+    <mujoco>
+      <statistic extent="4" center="0 0 0"/>
+      <worldbody>
+        <light pos="0 0 5" dir="0 0 -1"/>
+        <geom type="plane" size="5 5 0.5" pos="0 0 -0.6" rgba="0.4 0.5 0.4 1"/>
+        <body name="rig">
+          <freejoint/>
+          <camera name="eye" pos="0 0 0"/>
+          <geom type="box" size="0.1 0.1 0.05" pos="0 -0.2 0" rgba="0.8 0.2 0.2 1"/>
+        </body>
+        {''.join(geoms)}
+      </worldbody>
+    </mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+@pytest.mark.render
+def test_culling_never_changes_the_image():
+    model = _cluttered_scene()
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(2)
+    with (
+        FisheyeRenderer(model, ["eye"], cull=True) as culled,
+        FisheyeRenderer(model, ["eye"], cull=False) as full,
+    ):
+        hidden_total = 0
+        for _ in range(6):
+            quat = rng.normal(size=4)
+            data.qpos[3:7] = quat / np.linalg.norm(quat)
+            mujoco.mj_forward(model, data)
+            a, b = culled.render(data), full.render(data)
+            np.testing.assert_array_equal(a, b)
+            _, face_types = culled._face_geom_types(
+                data.cam_xmat[culled._cam_ids].reshape(-1, 3, 3), data.cam_xpos[culled._cam_ids], 0.04, 200.0
+            )
+            hidden_total += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
+        assert hidden_total > 0, "nothing was culled: the test would not notice culling bugs"
+
+
+def _world() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The project's two-car track scene at its home keyframe."""
+    from rc_testbed.world import scene as world_scene
+
+    model = world_scene.build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+@pytest.mark.render
+def test_world_scene_renders_the_same_with_and_without_culling():
+    model, data = _world()
+    mounts = ["car0/fisheye", "car1/fisheye"]
+    with FisheyeRenderer(model, mounts, cull=True) as culled, FisheyeRenderer(model, mounts, cull=False) as full:
+        np.testing.assert_array_equal(culled.render(data), full.render(data))
+
+
+@pytest.mark.render
+def test_culling_switches_off_with_shadows_and_leaves_the_scene_as_built():
+    model = _cluttered_scene()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with FisheyeRenderer(model, ["eye"], quality="quality") as cam:
+        assert cam._face_geom_types(data.cam_xmat[:1].reshape(-1, 3, 3), data.cam_xpos[:1], 0.04, 200.0) is None
+    with FisheyeRenderer(model, ["eye"]) as cam:
+        cam.render(data)
+        types_after = [g.type for g in cam._scene.geoms[: cam._scene.ngeom]]
+        reference = mujoco.MjvScene(model, maxgeom=1000)
+        mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, cam._camera, mujoco.mjtCatBit.mjCAT_ALL, reference)
+        assert types_after == [g.type for g in reference.geoms[: reference.ngeom]]
+
+
+def test_geom_table_aliases_the_scene_geoms():
+    model = _cluttered_scene()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = mujoco.MjvScene(model, maxgeom=200)
+    mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, mujoco.MjvCamera(), mujoco.mjtCatBit.mjCAT_ALL, scene)
+    table = geom_table(scene)
+    assert table is not None, "mjvGeom layout differs from mjvisualize.h: the fast path is off"
+    for i, g in enumerate(scene.geoms[: scene.ngeom]):
+        row = table[i]
+        assert (row["type"], row["objtype"], row["objid"]) == (g.type, g.objtype, g.objid)
+        np.testing.assert_array_equal(row["pos"], g.pos)
+        np.testing.assert_array_equal(row["mat"], g.mat.reshape(-1))
+        assert row["modelrbound"] == np.float32(g.modelrbound)
+    table["type"][0] = mujoco.mjtGeom.mjGEOM_NONE
+    assert scene.geoms[0].type == mujoco.mjtGeom.mjGEOM_NONE
+
+
+@pytest.mark.render
+def test_sky_sampled_without_mipmaps_looks_the_same():
+    from OpenGL import GL
+
+    from rc_testbed import gl
+
+    model, data = _world()
+    with FisheyeRenderer(model, ["car0/fisheye"]) as cam:
+        bilinear = cam.render(data).copy()
+        con = cam._mjr_context
+        sky = [i for i in range(con.ntexture) if con.textureType[i] == mujoco.mjtTexture.mjTEXTURE_SKYBOX]
+        assert sky, "the world scene has a skybox"
+        cam._gl_context.make_current()
+        GL.glBindTexture(GL.GL_TEXTURE_CUBE_MAP, int(con.texture[sky[0]]))
+        GL.glTexParameteri(GL.GL_TEXTURE_CUBE_MAP, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_LINEAR)
+        trilinear = cam.render(data)
+        assert np.abs(bilinear.astype(int) - trilinear).max() <= 1
+        assert gl.skip_sky_mipmaps(con, model, cam.face_px), "128 texels over 90 deg: bilinear applies"
+        # A sky with many texels per pixel keeps its mipmaps (it would alias).
+        assert not gl.skip_sky_mipmaps(con, model, px_per_90deg=model.tex_width[sky[0]] / 2.0)
