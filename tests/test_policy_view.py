@@ -8,8 +8,7 @@ import pytest
 from rc_testbed.data import open_dataset
 from rc_testbed.data.synthetic import make_synthetic_dataset
 from rc_testbed.policy.config import PolicyConfig, preset
-from rc_testbed.policy.inference import resize_frame
-from rc_testbed.policy.view import FORWARD_CROP, FULL_FRAME, crop_box, prepare_frame
+from rc_testbed.data.view import FORWARD_CROP, FULL_FRAME, crop_box, prepare_frame
 
 
 def test_forward_crop_keeps_native_resolution_at_80px():
@@ -39,4 +38,4 @@ def test_training_and_deployment_see_the_same_pixels(tmp_path):
     cropped = open_dataset(data, image_size=80, crop=FORWARD_CROP)
     assert cropped.crop == FORWARD_CROP
     for i in range(len(full.images)):
-        np.testing.assert_array_equal(cropped.images[i], resize_frame(full.images[i], 80, FORWARD_CROP))
+        np.testing.assert_array_equal(cropped.images[i], prepare_frame(full.images[i], 80, FORWARD_CROP))

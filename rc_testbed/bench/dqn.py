@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from rc_testbed.bench import Figure
+from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 
 def _frames_per_s(n_envs: int, frames: int) -> float:
@@ -57,7 +58,7 @@ def run(quick: bool = False) -> list[Figure]:
     # Default run: 100k frames, one update per frame after 1,000 observed frames, plus evaluations.
     projected_min = (100_000 / batched + 99_000 / updates) / 60
     return [
-        Figure("dqn.arena_frames_per_s", single, "frames/s", f"one copy, no rendering; RTF {single * 0.04:.0f}x"),
+        Figure("dqn.arena_frames_per_s", single, "frames/s", f"one copy, no rendering; RTF {single * CONTROL_TIMESTEP_S:.0f}x"),
         Figure("dqn.arena_frames_per_s_4_envs", batched, "frames/s", f"VecArena(4); {batched / single:.2f}x one copy"),
         Figure("dqn.updates_per_s", updates, "updates/s", "256x256 MLP, batch 64, one thread"),
         Figure("dqn.projected_100k_frames_min", projected_min, "min", "env + updates, no evaluation"),

@@ -12,8 +12,7 @@ import time
 import numpy as np
 
 from rc_testbed.bench import Figure
-
-CONTROL_DT_S = 0.04
+from rc_testbed.suite.base import CONTROL_TIMESTEP_S as CONTROL_DT_S
 
 
 def _env_rate(task_kwargs: dict, steps: int) -> float:

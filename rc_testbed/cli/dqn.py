@@ -54,11 +54,12 @@ def _train(args) -> int:
 
 def _play(args) -> int:
     from rc_testbed.dqn.play import load_policy, play
+    from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
     results = play(load_policy(args.policy), args.episodes, args.seed, video=args.video, camera=args.camera,
                    size=args.size, time_limit_s=args.time_limit)
     for r in results:
-        print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * 0.04:5.1f} s, {r.status}")
+        print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * CONTROL_TIMESTEP_S:5.1f} s, {r.status}")
     if args.video:
         print(f"video: {args.video}")
     return 0

@@ -28,14 +28,14 @@ def _main(args) -> int:
 
     from rc_testbed.policy.config import TrainConfig, preset
     from rc_testbed.policy.train import train
-    from rc_testbed.policy.view import FORWARD_CROP, FULL_FRAME
+    from rc_testbed.data.view import FORWARD_CROP, FULL_FRAME
 
     policy = preset(args.arch, args.preset)
     if args.view != "preset":
         policy = dataclasses.replace(policy, crop=FULL_FRAME if args.view == "full" else FORWARD_CROP)
-    extra = {} if args.lr is None else {"lr": args.lr}
     config = TrainConfig(policy=policy, epochs=args.epochs, batch_size=args.batch_size,
-                         augment=not args.no_augment, seed=args.seed, **extra)
+                         augment=not args.no_augment, seed=args.seed,
+                         lr=TrainConfig.lr if args.lr is None else args.lr)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
     print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_epoch", "val_episodes")}))
     return 0

@@ -10,12 +10,12 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import h5py
 import numpy as np
 
 from rc_testbed.data import schema, windows
 from rc_testbed.data.schema import DatasetError
+from rc_testbed.data.view import FULL_FRAME, prepare_frames, validate_crop
 from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
 
 _READ_BLOCK = 256  # frames of images decoded (and resized) at a time, to bound memory
@@ -81,19 +81,6 @@ def _check_version(path: Path, attrs: dict) -> None:
         )
 
 
-def _resize_block(block: np.ndarray, size: tuple[int, int] | None, crop=None) -> np.ndarray:
-    if crop is not None:
-        from rc_testbed.policy.view import crop_box
-
-        r0, r1, c0, c1 = crop_box(block.shape[1], block.shape[2], crop)
-        block = block[:, r0:r1, c0:c1]
-    if size is None or block.shape[1:3] == size:
-        return np.ascontiguousarray(block)
-    h, w = size
-    # INTER_AREA averages source pixels: the right filter for down-sampling.
-    return np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in block])
-
-
 @dataclass(eq=False)
 class Dataset:
     """Flat in-memory view of a dataset; see module docstring for the order.
@@ -123,7 +110,7 @@ class Dataset:
     track: np.ndarray
     time_s: np.ndarray
     mode_names: dict[int, str] = field(default_factory=lambda: dict(schema.MODE_NAMES))
-    crop: tuple = (0.0, 1.0, 0.0, 1.0)  # (top, bottom, left, right) kept of each frame while loading
+    crop: tuple = FULL_FRAME  # (top, bottom, left, right) kept of each frame while loading
 
     @property
     def num_frames(self) -> int:
@@ -149,13 +136,13 @@ class Dataset:
         return self.images[idx]
 
 
-def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True, crop=None) -> Dataset:
+def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True, crop=FULL_FRAME) -> Dataset:
     """Load a dataset folder into memory.
 
     image_size: None (as stored), an int (square) or (height, width) in pixels;
     frames are resized with cv2.INTER_AREA while loading.
-    crop: optional (top, bottom, left, right) fractions kept before the resize
-    (rc_testbed.policy.view), as a policy's `crop`.
+    crop: (top, bottom, left, right) fractions kept before the resize
+    (rc_testbed.data.view), as a policy's `crop`; the whole frame by default.
     episodes: iterable of episode indices to load (default: all complete ones).
     load_images: False skips the image columns (fast, for summaries).
     """
@@ -180,6 +167,9 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
     size = None
     if image_size is not None:
         size = (int(image_size), int(image_size)) if np.isscalar(image_size) else tuple(int(s) for s in image_size)
+    crop = tuple(float(v) for v in validate_crop(crop))
+    if crop != FULL_FRAME and size is None:
+        raise ValueError("crop needs an image_size to resize the crop to")
 
     small_names = [c.name for c in schema.CAR_COLUMNS if c.name != "images"]
     parts: dict[str, list] = {n: [] for n in small_names + ["episode_id", "car"]}
@@ -207,8 +197,6 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
             raise _wrap(path, err) from err
 
     flat = {n: np.concatenate(v) for n, v in parts.items()}
-    if crop is not None and size is None:
-        raise ValueError("crop needs an image_size to resize the crop to")
     images = _load_images(layout, size, crop) if load_images else None
     return Dataset(
         dataset_dir=root,
@@ -228,11 +216,11 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
         pose=flat["pose"],
         track=flat["track"],
         time_s=flat["time_s"],
-        crop=(0.0, 1.0, 0.0, 1.0) if crop is None else tuple(float(v) for v in crop),
+        crop=crop,
     )
 
 
-def _load_images(layout: list, size: tuple[int, int] | None, crop=None) -> np.ndarray:
+def _load_images(layout: list, size: tuple[int, int] | None, crop=FULL_FRAME) -> np.ndarray:
     shapes = {hw for *_, hw in layout}
     if size is None and len(shapes) > 1:
         raise DatasetError(f"episodes store images of different sizes {sorted(shapes)}; pass image_size")
@@ -247,7 +235,7 @@ def _load_images(layout: list, size: tuple[int, int] | None, crop=None) -> np.nd
                 ds = f[f"{schema.car_group(c)}/images"]
                 for s in range(0, t, _READ_BLOCK):
                     block = ds[s: min(s + _READ_BLOCK, t)]
-                    out[pos + s: pos + s + len(block)] = _resize_block(block, size, crop)
+                    out[pos + s: pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
         except (OSError, KeyError, ValueError, RuntimeError) as err:
             raise _wrap(path, err) from err
         pos += t

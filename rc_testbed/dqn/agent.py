@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
 from rc_testbed.dqn.env import STATE_DIM
 from rc_testbed.dqn.network import QNetwork
+from rc_testbed.policy.checkpoint import atomic_torch_save
 
 
 @dataclass(frozen=True)
@@ -118,9 +119,12 @@ class DQNAgent:
 
     @torch.no_grad()
     def q_values(self, states: np.ndarray) -> np.ndarray:
-        self.online.eval()
+        dropout = self.config.dropout > 0  # only dropout differs between train and eval mode
+        if dropout:
+            self.online.eval()
         q = self.online(torch.as_tensor(np.atleast_2d(states), dtype=torch.float32)).numpy()
-        self.online.train()
+        if dropout:
+            self.online.train()
         return q  # (n, n_actions)
 
     def act(self, states: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
@@ -173,9 +177,7 @@ class DQNAgent:
             "frame": int(frame),
             "updates": int(self.updates),
         }
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        torch.save(payload, tmp)
-        tmp.replace(path)  # atomic: a crash mid-save never leaves a half checkpoint
+        atomic_torch_save(payload, path)
         return path
 
     @classmethod

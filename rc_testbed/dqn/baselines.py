@@ -77,8 +77,7 @@ def score_policies(
     for name, policy in policies.items():
         results = []
         for seed in seeds:
-            # A trained agent brings the action set it learnt with; baselines use `actions`.
-            results.append(run_episode(env, policy, int(seed), getattr(policy, "actions", actions)))
+            results.append(run_episode(env, policy, int(seed), actions))  # an agent brings its own actions
         scores[name] = Score(name, results)
     env.close()
     return scores

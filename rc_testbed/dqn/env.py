@@ -109,9 +109,11 @@ class VecArena:
 def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), on_step=None) -> EpisodeResult:
     """One episode of `policy(state) -> action index` from episode seed `seed` (same seed, same world).
 
-    A policy with `reseed(seed)` (the random baseline) is reseeded first; `on_step(env)`,
-    if given, is called before every step (play uses it to record video frames).
+    A policy with `reseed(seed)` (the random baseline) is reseeded first; a policy with
+    `actions` (a trained agent) drives with the action set it learnt, not `actions`;
+    `on_step(env)`, if given, is called before every step (play uses it to record video frames).
     """
+    actions = getattr(policy, "actions", actions)
     if hasattr(policy, "reseed"):
         policy.reseed(int(seed))
     env.task.random.seed(seed)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rc_testbed.dqn.actions import ActionConfig
 from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
 
 
@@ -36,7 +35,6 @@ class AgentPolicy:
 def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None, camera: str = "overhead",
          size: int = 320, time_limit_s: float = 30.0, fps: int = 25) -> list[EpisodeResult]:
     """Run `episodes` greedy episodes from seeds seed, seed+1, ...; write an mp4 when `video` is given."""
-    actions = getattr(policy, "actions", ActionConfig())
     task_kwargs = {**getattr(policy, "task_kwargs", {}), "time_limit_s": time_limit_s}
     env = make_env(0, task_kwargs)
     physics = env.physics
@@ -46,10 +44,9 @@ def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None
         import mujoco
 
         from rc_testbed.suite.arena import OVERHEAD_CAMERA
-        from rc_testbed.world import names
 
         renderer = mujoco.Renderer(physics.model.ptr, size, size)
-        camera_name = OVERHEAD_CAMERA if camera == "overhead" else names.car_name(0, names.CAR_CHASE_CAMERA)
+        camera_name = OVERHEAD_CAMERA if camera == "overhead" else physics.fleet.handles[0].chase_camera
         option = mujoco.MjvOption()
         option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = True  # draw the three rays
         writer = imageio.get_writer(video, fps=fps, macro_block_size=1)
@@ -61,7 +58,7 @@ def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None
     results = []
     try:
         for k in range(episodes):
-            results.append(run_episode(env, policy, seed + k, actions, on_step=record if video else None))
+            results.append(run_episode(env, policy, seed + k, on_step=record if video else None))
             if writer is not None:  # a half-second black gap between episodes
                 for _ in range(fps // 2):
                     writer.append_data(np.zeros((size, size, 3), dtype=np.uint8))

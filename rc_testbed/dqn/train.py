@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at
+from rc_testbed.dqn.baselines import Score
 from rc_testbed.dqn.env import STATE_DIM, VecArena, make_env, run_episode
 from rc_testbed.dqn.replay import ReplayBuffer
 
@@ -45,15 +46,20 @@ class _Csv:
 
 def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
     """Greedy episodes on seeds eval_seed.. : median and mean distance (m), crash fraction."""
-    env = env or make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
-    results = [
-        run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)
-    ]
-    distances = [r.distance_m for r in results]
+    own_env = env is None
+    if own_env:
+        env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
+    try:
+        score = Score("greedy", [
+            run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)
+        ])
+    finally:
+        if own_env:
+            env.close()
     return {
-        "median_distance_m": float(np.median(distances)),
-        "mean_distance_m": float(np.mean(distances)),
-        "crash_fraction": float(np.mean([r.status == "crashed" for r in results])),
+        "median_distance_m": score.median_m,
+        "mean_distance_m": float(score.distances.mean()),
+        "crash_fraction": score.crash_fraction,
     }
 
 

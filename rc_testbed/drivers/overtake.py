@@ -147,6 +147,10 @@ class OvertakeDriver:
                                  self.config.min_change_length_m)
         self._change = LaneChange(ego.s_m, length, from_m, to_m)
 
+    def _passed_car(self, others: Sequence[CarState]) -> CarState | None:
+        """The car being passed, if it is still in `others`."""
+        return next((o for o in others if o.index == self._passing), None)
+
     def _approach_speed(self, blocker: CarState | None) -> float:
         other = 0.0 if blocker is None else max(blocker.speed_mps, 0.0)
         return max(self.config.approach_speed_mps, other + self.config.approach_closing_mps)
@@ -171,7 +175,7 @@ class OvertakeDriver:
             if self._change.progress(self.track, ego.s_m) >= 1.0:
                 self.phase = "pass"
         elif self.phase == "pass":
-            passed = next((o for o in others if o.index == self._passing), None)
+            passed = self._passed_car(others)
             if passed is not None:
                 lead = bumper_gap_m(self.track, passed, ego)
                 margin = c.merge_margin_m + c.merge_headway_s * max(passed.speed_mps, 0.0)
@@ -204,8 +208,7 @@ class OvertakeDriver:
                 # CCW corners all turn left: the larger offset is the tighter path.
                 profile_d = max(change.from_m, change.to_m)
             v = keeper.target_speed(ego, profile_d, cruise_speed_mps=c.pass_speed_mps)
-            if self.phase == "change_lane" and self._change.from_m == self.own_m:
-                passing = next((o for o in others if o.index == self._passing), None)
-                v = min(v, self._approach_speed(passing))
+            if self.phase == "change_lane":  # always from my lane to the free one
+                v = min(v, self._approach_speed(self._passed_car(others)))
         v = min(v, self._envelope(ego, others))
         return clean_output(keeper.steering(ego, reference), keeper.throttle(ego, v), self.mode, self.phase)

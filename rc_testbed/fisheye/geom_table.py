@@ -6,7 +6,7 @@ feeds saves on a small scene. mjvGeom is a plain C struct (mjvisualize.h), so a
 structured dtype over the buffer reads and writes the fields that culling needs
 for all geoms at once. The layout is checked against the bindings when the view
 is made (field addresses and round-trips through a spare slot); if MuJoCo ever
-changes the struct, `geom_table` returns None and callers fall back to the wrappers.
+changes the struct, `geom_table` returns None and the renderer draws without culling.
 """
 
 from __future__ import annotations

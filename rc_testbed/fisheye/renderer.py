@@ -62,7 +62,8 @@ class FisheyeRenderer:
 
     `cull` skips, per face, the model geoms that lie wholly outside the face's
     frustum; it never changes the image, and it switches itself off while the
-    scene draws shadows or reflections (which can bring off-screen geoms into view).
+    scene draws shadows or reflections (which can bring off-screen geoms into view),
+    and if this MuJoCo's geom struct is not the layout geom_table expects.
     """
 
     def __init__(
@@ -202,22 +203,6 @@ class FisheyeRenderer:
             self._frusta_key = (near, far)
         return self._frusta
 
-    def _scene_geom_fields(self) -> tuple[np.ndarray, ...]:
-        """(type, objtype, objid, pos (G, 3), mat (G, 9), modelrbound) of the scene's current geoms."""
-        n = self._scene.ngeom
-        if self._geom_table is not None:
-            t = self._geom_table[:n]
-            return t["type"], t["objtype"], t["objid"], t["pos"], t["mat"], t["modelrbound"]
-        geoms = self._scene.geoms[:n]  # slow path: one wrapper per geom
-        return (
-            np.array([g.type for g in geoms], np.int32),
-            np.array([g.objtype for g in geoms], np.int32),
-            np.array([g.objid for g in geoms], np.int32),
-            np.array([g.pos for g in geoms], np.float32).reshape(n, 3),
-            np.array([g.mat for g in geoms], np.float32).reshape(n, 9),
-            np.array([g.modelrbound for g in geoms], np.float32),
-        )
-
     def _face_geom_types(self, rot, pos, near: float, far: float) -> tuple[np.ndarray, np.ndarray] | None:
         """(the scene's geom types (ngeom,), the types to draw each viewport with (V, ngeom)).
 
@@ -227,12 +212,16 @@ class FisheyeRenderer:
         flags = scene.flags
         if (
             not self.cull
+            or self._geom_table is None
             or flags[mujoco.mjtRndFlag.mjRND_SHADOW]
             or flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
             or scene.enabletransform
         ):
             return None
-        types, objtypes, objids, centres, mats, rbounds = self._scene_geom_fields()
+        t = self._geom_table[: scene.ngeom]
+        types, objtypes, objids, centres, mats, rbounds = (
+            t["type"], t["objtype"], t["objid"], t["pos"], t["mat"], t["modelrbound"]
+        )
         # Only the model's own geoms are culled (bounded by modelrbound about pos, or
         # a plane); decorations, sites and the rest are always drawn.
         model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
@@ -255,11 +244,7 @@ class FisheyeRenderer:
 
     def _set_geom_types(self, types: np.ndarray) -> None:
         """Write `types` (ngeom,) into the scene's geoms (mjr_render draws nothing for mjGEOM_NONE)."""
-        if self._geom_table is not None:
-            self._geom_table["type"][: len(types)] = types
-            return
-        for g, t in zip(self._scene.geoms, types.tolist()):  # slow path: one wrapper per geom
-            g.type = t
+        self._geom_table["type"][: len(types)] = types
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Fisheye images of all mounts for `data`: uint8 (len(mounts), size, size, 3), row 0 at the top."""

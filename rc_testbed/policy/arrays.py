@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from rc_testbed.data.view import FULL_FRAME
 from rc_testbed.data.windows import segment_starts, valid_window_ends, window_indices
 
 
 class ArrayDataset:
+    crop = FULL_FRAME  # images are whole frames, as given
+
     def __init__(self, images: np.ndarray, labels: np.ndarray, gate: np.ndarray,
                  episode_id: np.ndarray, car: np.ndarray | None = None, meta: dict | None = None):
         n = len(images)

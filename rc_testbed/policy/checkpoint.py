@@ -43,6 +43,12 @@ def save_checkpoint(path: str | Path, model: nn.Module, *, train_config=None, ep
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "extra": dict(extra or {}),
     }
+    atomic_torch_save(payload, path)
+
+
+def atomic_torch_save(payload, path: str | Path) -> None:
+    """torch.save to a temporary file, then rename: a crash mid-save never leaves half a file."""
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from rc_testbed.policy.view import FULL_FRAME, validate_crop
+from rc_testbed.data.view import FULL_FRAME, validate_crop
 
 ARCHS = ("cnn2d", "cnn3d", "lrcn")
 PRESETS = ("default", "paper")

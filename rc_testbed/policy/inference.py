@@ -23,12 +23,7 @@ import torch
 
 from rc_testbed.policy.checkpoint import load_model
 from rc_testbed.policy.config import PolicyConfig
-from rc_testbed.policy.view import FULL_FRAME, prepare_frame
-
-
-def resize_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
-    """uint8 (H, W, 3) -> uint8 (size, size, 3): `crop`, then cv2.INTER_AREA (the data reader's filter)."""
-    return prepare_frame(image, size, crop)
+from rc_testbed.data.view import prepare_frame
 
 
 class DrivingPolicy:
@@ -79,7 +74,7 @@ class DrivingPolicy:
         image = np.asarray(image)
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"expected a uint8 (H, W, 3) camera frame, got {image.dtype} {image.shape}")
-        frame = resize_frame(image, self.config.input_size, self.config.crop)
+        frame = prepare_frame(image, self.config.input_size, self.config.crop)
         if not self._queue:
             self._queue.extend([frame] * self.config.span)
         else:

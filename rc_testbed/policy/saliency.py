@@ -126,7 +126,7 @@ def render_saliency(checkpoints: list, data_dir, out_dir, frames: int = 6, seed:
     """
     from rc_testbed.data import open_dataset
     from rc_testbed.policy.checkpoint import load_model
-    from rc_testbed.policy.inference import resize_frame
+    from rc_testbed.data.view import prepare_frame
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -146,10 +146,10 @@ def render_saliency(checkpoints: list, data_dir, out_dir, frames: int = 6, seed:
         for model, label in zip(models, labels):
             c = model.config
             stack = ds.stack(np.array([idx]), c.n_frames, c.frame_stride)[0]       # (T, H, W, 3)
-            small = np.stack([resize_frame(f, c.input_size, c.crop) for f in stack])[None]  # (1, T, S, S, 3)
+            small = np.stack([prepare_frame(f, c.input_size, c.crop) for f in stack])[None]  # (1, T, S, S, 3)
             mask = visual_backprop(model, small)[0, -1].numpy()                     # newest frame
             # The mask covers what the network saw: the crop, shown at the frame's size.
-            image = overlay(resize_frame(frame, frame.shape[0], c.crop), mask)
+            image = overlay(prepare_frame(frame, frame.shape[0], c.crop), mask)
             path = out / f"{label}_frame{int(idx)}.png"
             _write_png(path, image)
             files.append(str(path))

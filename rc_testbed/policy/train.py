@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from rc_testbed.data.view import FULL_FRAME, validate_crop
 from rc_testbed.policy.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from rc_testbed.policy.config import PolicyConfig, TrainConfig
 from rc_testbed.policy.loader import GateViolation, WindowLoader
@@ -52,7 +53,7 @@ def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int],
     return [e for e in episodes if e not in val], val
 
 
-def load_data(data, input_size: int, crop=None):
+def load_data(data, input_size: int, crop=FULL_FRAME):
     """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset."""
     if isinstance(data, (str, Path)):
         from rc_testbed.data import open_dataset
@@ -60,10 +61,7 @@ def load_data(data, input_size: int, crop=None):
     if data.images.shape[1:3] != (input_size, input_size):
         raise ValueError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
                          "open it with image_size=input_size")
-    from rc_testbed.policy.view import FULL_FRAME, validate_crop
-
-    loaded = validate_crop(getattr(data, "crop", FULL_FRAME))  # in-memory test arrays carry whole frames
-    wanted = validate_crop(FULL_FRAME if crop is None else crop)
+    loaded, wanted = validate_crop(data.crop), validate_crop(crop)
     if loaded != wanted:
         raise ValueError(f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
                          "open it with crop=the policy's crop")

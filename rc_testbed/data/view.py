@@ -1,7 +1,8 @@
 """What part of the camera frame a policy sees: an optional crop, then a resize to the input side.
 
-Pure functions shared by the data loader (training) and the policy (deployment),
-so both feed the network identical pixels.
+Pure functions shared by the data reader (training) and the policy (deployment),
+so both feed the network identical pixels. Numpy and OpenCV only: the data layer
+uses them without importing torch.
 
 A crop is (top, bottom, left, right) as fractions of the frame's height and width;
 policies see the whole frame by default, as in the paper. Why a crop exists: the
@@ -37,11 +38,24 @@ def crop_box(height: int, width: int, crop) -> tuple[int, int, int, int]:
     return r0, max(r1, r0 + 1), c0, max(c1, c0 + 1)
 
 
-def prepare_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
-    """uint8 (H, W, 3) -> uint8 (size, size, 3): crop, then cv2.INTER_AREA resize (a copy-free no-op when possible)."""
+def prepare_frames(images: np.ndarray, size, crop=FULL_FRAME) -> np.ndarray:
+    """uint8 (..., H, W, 3) -> uint8 (..., h, w, 3): crop, then cv2.INTER_AREA resize.
+
+    `size` is an int (square) or (h, w). Returns a view of `images` when nothing
+    needs resampling, so callers that copy the result anyway pay for one copy only.
+    """
+    h, w = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     if tuple(crop) != FULL_FRAME:
-        r0, r1, c0, c1 = crop_box(image.shape[0], image.shape[1], crop)
-        image = image[r0:r1, c0:c1]
-    if image.shape[:2] == (size, size):
-        return np.ascontiguousarray(image)
-    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+        r0, r1, c0, c1 = crop_box(images.shape[-3], images.shape[-2], crop)
+        images = images[..., r0:r1, c0:c1, :]
+    if images.shape[-3:-1] == (h, w):
+        return images
+    flat = images.reshape(-1, *images.shape[-3:])
+    # INTER_AREA averages source pixels: the right filter for down-sampling.
+    resized = np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in flat])
+    return resized.reshape(*images.shape[:-3], h, w, 3)
+
+
+def prepare_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
+    """uint8 (H, W, 3) -> contiguous uint8 (size, size, 3): prepare_frames for one frame."""
+    return np.ascontiguousarray(prepare_frames(image, size, crop))
