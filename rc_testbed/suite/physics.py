@@ -8,6 +8,7 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
 
 from rc_testbed.world.commands import DriveTrainConfig
+from rc_testbed.world.contact_watch import ContactWatch
 from rc_testbed.world.fleet import CarState, Fleet
 from rc_testbed.world.track import TrackConfig
 
@@ -24,6 +25,10 @@ class RCPhysics(dm_mujoco.Physics):
         physics.track = track
         physics.fleet = Fleet(physics.model.ptr, track)
         physics.pending_commands = []
+        fleet = physics.fleet
+        physics.contact_watch = ContactWatch(model, [h.body_id for h in fleet.handles],
+                                             [h.geom_ids for h in fleet.handles], fleet.floor_geom)
+        physics._touched = set()
         return physics
 
     def schedule_command(self, index: int, steering, throttle, apply_at_s: float) -> tuple[float, float]:
@@ -46,13 +51,23 @@ class RCPhysics(dm_mujoco.Physics):
             self.fleet.apply(self.data.ptr, index, steering, throttle)
 
     def step(self, nstep: int = 1) -> None:
-        if not self.pending_commands:
+        """Advance `nstep` physics steps; contacts made at any of them are kept for `contacts()`."""
+        self._touched = set()
+        watch = self.contact_watch.in_reach(self.data.ptr, nstep * self.model.opt.timestep)
+        if not self.pending_commands and not watch:
             super().step(nstep)
             return
-        # Delayed commands fall inside the control step: advance one physics step at a time.
+        # Delayed commands fall inside the control step, and a car near another can touch
+        # it and bounce clear before the step ends: advance one physics step at a time.
         for _ in range(nstep):
             self._apply_due_commands()
             super().step(1)
+            if watch:
+                self._touched.update(self.fleet.contacts(self.data.ptr))
+
+    def reset(self, keyframe_id=None) -> None:
+        self._touched = set()
+        super().reset(keyframe_id)
 
     @property
     def n_cars(self) -> int:
@@ -73,8 +88,12 @@ class RCPhysics(dm_mujoco.Physics):
         return self.fleet.states(self.data.ptr)
 
     def contacts(self) -> list[tuple[int, int]]:
-        """Pairs in contact: (car, car) or (car, -2) for a car touching a non-floor object."""
-        return self.fleet.contacts(self.data.ptr)
+        """Pairs in contact now or at any physics step of the last `step` call.
+
+        (car, car), or (car, -2) for a car touching a non-floor object. Brief touches
+        inside a control step count: see world/contact_watch.py.
+        """
+        return sorted(self._touched.union(self.fleet.contacts(self.data.ptr)))
 
     def car_qpos(self, index: int) -> np.ndarray:
         h = self.fleet.handles[index]

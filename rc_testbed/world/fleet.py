@@ -48,7 +48,7 @@ class Fleet:
             raise ValueError("model has no cars (no body named 'car0/chassis')")
         self.handles: list[CarHandles] = [car_handles(model, i) for i in range(self.n_cars)]
         self.drive = [drive or DriveTrainConfig() for _ in range(self.n_cars)]
-        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.FLOOR_GEOM)
+        self.floor_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.FLOOR_GEOM)
         self._geom_owner = np.full(model.ngeom, -1, dtype=int)
         for h in self.handles:
             self._geom_owner[list(h.geom_ids)] = h.index
@@ -85,7 +85,7 @@ class Fleet:
         pairs = set()
         for k in range(data.ncon):
             g1, g2 = data.contact.geom1[k], data.contact.geom2[k]
-            if self._floor in (g1, g2):
+            if self.floor_geom in (g1, g2):
                 continue
             a, b = self._geom_owner[g1], self._geom_owner[g2]
             if a >= 0 and b >= 0 and a != b:

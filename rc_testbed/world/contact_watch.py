@@ -1,0 +1,73 @@
+"""Which control steps need their contacts checked at every physics step.
+
+A control step (40 ms) spans 20 physics steps. A car that clips another car or an
+obstacle can touch it and bounce clear inside that window, so contacts read only at
+the end of the control step miss the collision (seen in closed-loop trials: a car
+that knocked the stationary car over scored as "time_up", not "crashed"). Checking
+every physics step costs about a third of the physics time, so it is done only when
+a car is within reach of something it could touch before the control step ends.
+
+Reach is a bounding-sphere test: each car is a sphere about its chassis body that
+holds all of its geoms, each other colliding geom is its own bounding sphere
+(`geom_rbound`; planes and other unbounded geoms are always in reach), and the gap
+between two spheres must exceed what a closing speed of `max_closing_speed_mps`
+covers in the step's duration.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+# Two cars at their ~8 m/s top speed head-on close at 16 m/s: 0.64 m per control step.
+MAX_CLOSING_SPEED_MPS = 16.0
+
+
+def car_bounding_radius(model: mujoco.MjModel, body_id: int, geom_ids) -> float:
+    """Radius (m) about body `body_id`'s origin of a sphere holding the geoms `geom_ids`, at qpos0."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    centre = data.xpos[body_id]
+    ids = np.fromiter(geom_ids, dtype=int)
+    reach = np.linalg.norm(data.geom_xpos[ids] - centre, axis=1) + model.geom_rbound[ids]
+    return float(reach.max())
+
+
+def colliding_geoms(model: mujoco.MjModel, exclude) -> np.ndarray:
+    """Ids of the geoms that can collide with something (contype or conaffinity set), minus `exclude`."""
+    can_collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    ids = np.flatnonzero(can_collide)
+    return np.setdiff1d(ids, np.fromiter(exclude, dtype=int))
+
+
+class ContactWatch:
+    """Says whether any car may touch another car or an obstacle within the next `duration_s`."""
+
+    def __init__(self, model: mujoco.MjModel, car_bodies, car_geoms, floor_geom: int,
+                 max_closing_speed_mps: float = MAX_CLOSING_SPEED_MPS):
+        self.car_bodies = np.asarray(car_bodies, dtype=int)
+        self.car_radii = np.array([car_bounding_radius(model, b, g) for b, g in zip(car_bodies, car_geoms)])
+        owned = set().union(*car_geoms) | {floor_geom}
+        self.obstacles = colliding_geoms(model, owned)
+        self.obstacle_radii = model.geom_rbound[self.obstacles].copy()
+        unbounded = (model.geom_type[self.obstacles] == mujoco.mjtGeom.mjGEOM_PLANE) | (self.obstacle_radii <= 0)
+        self.always = bool(unbounded.any())
+        self.max_closing_speed_mps = max_closing_speed_mps
+
+    def in_reach(self, data: mujoco.MjData, duration_s: float) -> bool:
+        if self.always:
+            return True
+        reach = self.max_closing_speed_mps * duration_s
+        cars = data.xpos[self.car_bodies]
+        if len(cars) > 1:
+            gaps = np.linalg.norm(cars[:, None] - cars[None], axis=-1)
+            gaps -= self.car_radii[:, None] + self.car_radii[None]
+            np.fill_diagonal(gaps, np.inf)
+            if (gaps < reach).any():
+                return True
+        if len(self.obstacles):
+            gaps = np.linalg.norm(cars[:, None] - data.geom_xpos[self.obstacles][None], axis=-1)
+            gaps -= self.car_radii[:, None] + self.obstacle_radii[None]
+            if (gaps < reach).any():
+                return True
+        return False
