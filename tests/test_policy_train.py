@@ -113,6 +113,16 @@ def test_split_by_episode():
         split_episodes([0], 0.2, seed=0)
 
 
+def test_split_of_collected_episodes_survives_dagger_rounds():
+    collected = list(range(80))
+    before = split_episodes(collected, 0.2, seed=0)
+    rounds = list(range(5000, 5040)) + list(range(5500, 5520))  # DAgger rounds 1 and 2
+    train_eps, val_eps = split_episodes(collected + rounds, 0.2, seed=0)
+    assert [e for e in val_eps if e < 5000] == before[1]  # no collected episode changes side
+    assert len([e for e in val_eps if 5000 <= e < 5500]) == 8 and len([e for e in val_eps if e >= 5500]) == 4
+    assert sorted(train_eps + val_eps) == collected + rounds
+
+
 def test_lr_schedule_one_cycle():
     lrs = [lr_at(s, 100, 1.0, 0.1) for s in range(100)]
     assert lrs[9] == pytest.approx(1.0) and lrs[0] == pytest.approx(0.1)
@@ -128,3 +138,26 @@ def test_array_dataset_matches_reader_contract(data_dir):
     # The reader also splits on `segment`; the stand-in only on (episode, car), so it sees fewer boundaries.
     assert set(real.windows(2, 1)) <= set(fake.windows(2, 1))
     assert np.array_equal(real.stack(real.windows(2, 1)[:4], 2), fake.stack(real.windows(2, 1)[:4], 2))
+
+
+def test_init_from_starts_at_the_checkpoints_weights_and_refuses_another_network(data_dir, tmp_path):
+    first = TrainConfig(policy=tiny("cnn2d"), epochs=2, batch_size=16, lr=3e-3, augment=False)
+    train(first, data_dir, tmp_path / "first", device="cpu", verbose=False)
+    start = load_checkpoint(tmp_path / "first" / "best.pt")["model"]
+    # A learning rate too small to move the weights: fine-tuning must begin where `first` ended.
+    tuned = TrainConfig(policy=tiny("cnn2d"), epochs=1, batch_size=16, lr=1e-12, augment=False, seed=5,
+                        init_from=str(tmp_path / "first" / "best.pt"))
+    train(tuned, data_dir, tmp_path / "tuned", device="cpu", verbose=False)
+    after = load_checkpoint(tmp_path / "tuned" / "checkpoint.pt")["model"]
+    fresh = TrainConfig(policy=tiny("cnn2d"), epochs=1, batch_size=16, lr=1e-12, augment=False, seed=5)
+    train(fresh, data_dir, tmp_path / "fresh", device="cpu", verbose=False)
+    scratch = load_checkpoint(tmp_path / "fresh" / "checkpoint.pt")["model"]
+    for name, weight in start.items():
+        if weight.is_floating_point():
+            torch.testing.assert_close(after[name], weight, rtol=0, atol=1e-6)
+    assert any(not torch.allclose(scratch[k], start[k]) for k in start if start[k].is_floating_point())
+
+    other = TrainConfig(policy=tiny("cnn2d", hidden=32), epochs=1, batch_size=16,
+                        init_from=str(tmp_path / "first" / "best.pt"))
+    with pytest.raises(ValueError, match="--init"):
+        train(other, data_dir, tmp_path / "other", device="cpu", verbose=False)

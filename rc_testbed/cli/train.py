@@ -19,6 +19,8 @@ def register(subparsers) -> None:
                    help="what the network sees: the preset's choice, the whole fisheye, or its forward crop")
     p.add_argument("--no-augment", action="store_true", help="no brightness/shift augmentation")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt")
+    p.add_argument("--init", metavar="CKPT", default=None,
+                   help="start from this checkpoint's weights and network settings (fine-tuning, e.g. after `rc-testbed dagger`)")
     p.set_defaults(func=_main)
 
 
@@ -31,11 +33,18 @@ def _main(args) -> int:
     from rc_testbed.data.view import FORWARD_CROP, FULL_FRAME
 
     policy = preset(args.arch, args.preset)
+    if args.init is not None:
+        from rc_testbed.policy.checkpoint import load_checkpoint
+        from rc_testbed.policy.config import PolicyConfig
+
+        policy = PolicyConfig.from_dict(load_checkpoint(args.init)["config"])
+        if policy.arch != args.arch:
+            raise SystemExit(f"--init {args.init} holds a {policy.arch}, not the requested --arch {args.arch}")
     if args.view != "preset":
         policy = dataclasses.replace(policy, crop=FULL_FRAME if args.view == "full" else FORWARD_CROP)
     config = TrainConfig(policy=policy, epochs=args.epochs, batch_size=args.batch_size,
                          augment=not args.no_augment, seed=args.seed,
-                         lr=TrainConfig.lr if args.lr is None else args.lr)
+                         lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
     print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_epoch", "val_episodes")}))
     return 0

@@ -92,27 +92,33 @@ def record_episode(item: PlanItem, index: int, config: CollectConfig):
         drivers = make_drivers(item, spec, env, config)
         for driver in drivers:
             driver.reset(np.random.default_rng(rng.integers(2**31)))
-        cars, state = _drive(env, drivers)
-        attrs = {
-            "seed": seed,
-            "plan_item": item.name,
-            "config": {
-                "collect": config.to_dict(),
-                "item": item.to_dict(),
-                "task_kwargs": kwargs,
-                "scenario": spec,
-                # What rebuilds the scene, to re-render frames from the stored qpos.
-                "scene": {"n_cars": env.physics.n_cars, "track": env.physics.track.to_dict()},
-            },
-            "fisheye": env.task.lens_intrinsics or {},
-            "end_status": env.task.status,
-        }
+        cars, state = drive_episode(env, drivers)
+        attrs = episode_attrs(env, seed, item.to_dict(), config, kwargs, spec)
     finally:
         env.close()
     return cars, state, attrs
 
 
-def _drive(env, drivers) -> tuple[list[dict], dict]:
+def episode_attrs(env, seed: int, item: dict, config: CollectConfig, kwargs: dict, spec: dict, **extra) -> dict:
+    """The attributes an episode file carries: how it was made and how it ended."""
+    return {
+        "seed": seed,
+        "plan_item": item["name"],
+        "config": {
+            "collect": config.to_dict(),
+            "item": item,
+            **extra,
+            "task_kwargs": kwargs,
+            "scenario": spec,
+            # What rebuilds the scene, to re-render frames from the stored qpos.
+            "scene": {"n_cars": env.physics.n_cars, "track": env.physics.track.to_dict()},
+        },
+        "fisheye": env.task.lens_intrinsics or {},
+        "end_status": env.task.status,
+    }
+
+
+def drive_episode(env, drivers) -> tuple[list[dict], dict]:
     n = len(drivers)
     rows = [[] for _ in range(n)]
     qpos, qvel, times = [], [], []
@@ -123,6 +129,8 @@ def _drive(env, drivers) -> tuple[list[dict], dict]:
         t = float(env.physics.data.time)
         actions = []
         for car, driver in enumerate(drivers):
+            if hasattr(driver, "observe"):  # a learner driving from its camera (DAgger)
+                driver.observe(observations[car]["fisheye"])
             out = driver.act(states[car], [s for s in states if s.index != car], t)
             actions.append([out.steering, out.throttle])
             rows[car].append((observations[car]["fisheye"], out, states[car], float(env.task.progress_m[car]), t))

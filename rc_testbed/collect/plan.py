@@ -20,6 +20,14 @@ import numpy as np
 
 EPISODE_SEED_STRIDE = 10_000  # episode seed = base_seed * stride + index
 MAX_COLLECTION_SEED = 1_000_000  # evaluation seeds start here (held out from every collection)
+# Episode indices from here on are DAgger rounds (collect/dagger.py), 500 per round.
+DAGGER_FIRST_INDEX = 5000
+EPISODES_PER_ROUND = 500
+
+
+def episode_source(index: int) -> int:
+    """0 for a collected episode, r for an episode of DAgger round r."""
+    return 0 if index < DAGGER_FIRST_INDEX else (index - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND + 1
 
 
 @dataclass(frozen=True)

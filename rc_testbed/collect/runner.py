@@ -19,15 +19,13 @@ from rc_testbed.collect.plan import get_plan, schedule
 from rc_testbed.data import finished_episodes, init_dataset, write_episode
 
 
-def _record_and_write(job) -> tuple[int, int, float, str]:
+def _record_and_write(job) -> tuple[int, int, str]:
     out_dir, config, item, index = job
     # One process per core already: keep each from oversubscribing the CPU.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    start = time.perf_counter()
     cars, state, attrs = record_episode(item, index, config)
     write_episode(out_dir, index, cars, state, attrs)
-    frames = sum(len(c["gate"]) for c in cars)
-    return index, frames, time.perf_counter() - start, attrs["end_status"]
+    return index, sum(len(c["gate"]) for c in cars), attrs["end_status"]
 
 
 def collect(out_dir, config: CollectConfig, workers: int = 1, progress: bool = True) -> dict:
@@ -38,14 +36,24 @@ def collect(out_dir, config: CollectConfig, workers: int = 1, progress: bool = T
     order = schedule(plan, config.episodes)
     done = finished_episodes(out_dir)
     jobs = [(str(out_dir), config, plan[order[i]], i) for i in range(config.episodes) if i not in done]
-    stats = {"episodes_skipped": len(done & set(range(config.episodes))), "episodes_recorded": 0,
-             "frames_recorded": 0, "wall_s": 0.0, "sim_s": 0.0, "end_status": {}}
+    stats = run_jobs(out_dir, jobs, workers, _record_and_write, "collect", progress)
+    stats["episodes_skipped"] = len(done & set(range(config.episodes)))
+    stats["sim_s"] = stats["episodes_recorded"] * config.episode_seconds
+    return stats
+
+
+def run_jobs(out_dir, jobs, workers: int, work, desc: str, progress: bool) -> dict:
+    """Run episode jobs (`work(job) -> (index, frames, end status)`) with a progress bar; returns statistics.
+
+    Ctrl-C stops the workers; every episode written before it stays on disk.
+    """
+    stats = {"episodes_recorded": 0, "frames_recorded": 0, "wall_s": 0.0, "end_status": {}}
     if not jobs:
         return stats
-    bar = _progress_bar(len(jobs), progress)
+    bar = _progress_bar(len(jobs), progress, desc)
     start = time.perf_counter()
     try:
-        for index, frames, _, status in _run(jobs, workers):
+        for _, frames, status in _run(jobs, workers, work):
             stats["episodes_recorded"] += 1
             stats["frames_recorded"] += frames
             stats["end_status"][status] = stats["end_status"].get(status, 0) + 1
@@ -58,28 +66,28 @@ def collect(out_dir, config: CollectConfig, workers: int = 1, progress: bool = T
         raise
     bar.close()
     stats["wall_s"] = time.perf_counter() - start
-    stats["sim_s"] = stats["episodes_recorded"] * config.episode_seconds
     return stats
 
 
-def _run(jobs, workers: int):
+def _run(jobs, workers: int, work=_record_and_write):
+    """Results of `work(job)` for every job, in completion order, on `workers` processes."""
     if workers <= 1:
         for job in jobs:
-            yield _record_and_write(job)
+            yield work(job)
         return
     context = multiprocessing.get_context("spawn")
     with context.Pool(processes=workers, maxtasksperchild=8) as pool:
         try:
-            yield from pool.imap_unordered(_record_and_write, jobs)
+            yield from pool.imap_unordered(work, jobs)
         except BaseException:
             pool.terminate()
             raise
 
 
-def _progress_bar(total: int, enabled: bool):
+def _progress_bar(total: int, enabled: bool, desc: str = "collect"):
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="episode", desc="collect", disable=not enabled, file=sys.stderr)
+    return tqdm(total=total, unit="episode", desc=desc, disable=not enabled, file=sys.stderr)
 
 
 SESSION_KINDS = ("overtake", "recovery", "laps", "dart")

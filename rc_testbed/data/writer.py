@@ -135,6 +135,17 @@ def init_dataset(dataset_dir, meta: dict) -> dict:
     return stored
 
 
+def update_meta(dataset_dir, key: str, value) -> dict:
+    """Set one top-level entry of dataset.json (atomically); "config", "seed" and the version are refused."""
+    if key in ("config", "seed", "schema_version"):
+        raise ValueError(f"dataset.json's {key!r} describes how the dataset was made and cannot be changed")
+    root = Path(dataset_dir)
+    meta = read_meta(root)
+    meta[key] = _jsonable(value)
+    _atomic_write_text(root / META_FILENAME, json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    return meta
+
+
 def _jsonable(value):
     """Round-trip through JSON so comparisons see what is stored (tuples -> lists)."""
     return json.loads(json.dumps(value, default=_json_default))

@@ -28,7 +28,14 @@ def dagger_labels(expert: Driver, ego_states: Sequence[CarState], others_states:
 
 
 class DaggerMix:
-    """Executes the expert's label with probability beta, else the learner's command; labels are the expert's."""
+    """Executes the expert's label with probability beta, else the learner's command; labels are the expert's.
+
+    The learner is asked every step, also when the expert's command is executed,
+    so a learner with memory (a frame stack) sees every frame. A learner that
+    drives from pixels has `observe(frame)`; the collection loop calls
+    `DaggerMix.observe` with the ego's camera frame before each `act`, and it is
+    passed on. A learner's `reset()` is called with the expert's.
+    """
 
     mode = "dagger"
 
@@ -42,12 +49,16 @@ class DaggerMix:
 
     def reset(self, rng: np.random.Generator) -> None:
         self.expert.reset(np.random.default_rng(rng.integers(2**63)))
+        if hasattr(self.learner_act, "reset"):
+            self.learner_act.reset()
         self._rng = rng
+
+    def observe(self, frame) -> None:
+        if hasattr(self.learner_act, "observe"):
+            self.learner_act.observe(frame)
 
     def act(self, ego: CarState, others: Sequence[CarState] = (), time_s: float = 0.0) -> DriverOutput:
         out = self.expert.act(ego, others, time_s)
-        if self._rng.random() < self.beta:
-            steering, throttle = out.label
-        else:
-            steering, throttle = (clip_unit(u) for u in self.learner_act(ego, others, time_s))
+        learner = tuple(clip_unit(u) for u in self.learner_act(ego, others, time_s))
+        steering, throttle = out.label if self._rng.random() < self.beta else learner
         return DriverOutput(steering, throttle, out.label_steering, out.label_throttle, True, self.mode, out.phase)

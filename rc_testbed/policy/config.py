@@ -149,6 +149,9 @@ class TrainConfig:
                    segment behind it, beyond what the stack needs; Table I sets it to
                    the largest span so every architecture is scored on the same frames.
     num_threads:   torch CPU threads (None: leave torch's setting alone).
+    init_from:     a checkpoint whose weights training starts from (fine-tuning, e.g.
+                   on a dataset a DAgger round extended); its network must be
+                   `policy` exactly. None: seeded random initialisation.
     """
 
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -163,6 +166,7 @@ class TrainConfig:
     seed: int = 0
     min_history_frames: int = 1
     num_threads: int | None = 2
+    init_from: str | None = None
 
     def __post_init__(self):
         if isinstance(self.policy, dict):

@@ -27,7 +27,7 @@ import torch
 from tqdm import tqdm
 
 from rc_testbed.data.view import FULL_FRAME, validate_crop
-from rc_testbed.policy.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from rc_testbed.policy.checkpoint import CheckpointMismatch, load_checkpoint, load_weights, save_checkpoint
 from rc_testbed.policy.config import PolicyConfig, TrainConfig
 from rc_testbed.policy.loader import GateViolation, WindowLoader
 from rc_testbed.policy.metrics import regression_report
@@ -43,13 +43,31 @@ def resolve_device(device: str = "auto") -> torch.device:
 
 
 def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
-    """Seeded split of episode indices into (train, validation); at least one on each side."""
+    """Seeded split of episode indices into (train, validation); at least one on each side.
+
+    Collected episodes and each DAgger round's episodes (collect.plan.episode_source)
+    are split separately, so extending a dataset by a round keeps the split of what
+    was there: a policy fine-tuned on the aggregate is never validated on episodes
+    it was first trained on.
+    """
+    from rc_testbed.collect.plan import episode_source
+
     episodes = sorted(int(e) for e in episodes)
     if len(episodes) < 2:
         raise ValueError(f"need at least 2 episodes to hold one out for validation, got {len(episodes)}")
-    n_val = min(len(episodes) - 1, max(1, round(val_fraction * len(episodes))))
-    perm = np.random.default_rng(seed).permutation(len(episodes))
-    val = sorted(episodes[i] for i in perm[:n_val])
+    groups: dict[int, list[int]] = {}
+    for e in episodes:
+        groups.setdefault(episode_source(e), []).append(e)
+    val = []
+    for group in groups.values():
+        if len(group) < 2:
+            continue  # a lone episode trains
+        n_val = min(len(group) - 1, max(1, round(val_fraction * len(group))))
+        perm = np.random.default_rng(seed).permutation(len(group))
+        val += [group[i] for i in perm[:n_val]]
+    if not val:
+        val = [episodes[-1]]
+    val = sorted(val)
     return [e for e in episodes if e not in val], val
 
 
@@ -125,6 +143,8 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     history = {"train_loss": [], "val_loss": [], "val_r2_steering": [], "val_r2_throttle": [], "lr": []}
     start_epoch, best_val = 0, float("inf")
+    if config.init_from is not None:
+        _init_weights(model, config.init_from)
     if resume and (out / "checkpoint.pt").exists():
         ckpt = load_checkpoint(out / "checkpoint.pt")
         if ckpt["train_config"] != config.to_dict():
@@ -183,13 +203,34 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
             on_epoch_end(epoch, history)
 
     pred, target = predict(model, val_loader, dev)
+    by_source = _report_by_source(ds.episode_id[ends["val"]], target, pred)
     metrics = {"arch": pcfg.arch, "epochs": config.epochs, **regression_report(target, pred),
+               **({"held_out_by_source": by_source} if len(by_source) > 1 else {}),
                "best_val_loss": best_val, "best_epoch": int(np.argmin(history["val_loss"])) + 1,
                "train_windows": int(len(ends["train"])), "val_windows": int(len(ends["val"])),
                "train_episodes": train_eps, "val_episodes": val_eps, "history": history}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     plot_losses(history, out / "loss.png", title=f"{pcfg.arch}: MSE steering + throttle")
     return metrics
+
+
+def _report_by_source(episode_ids, target, pred) -> dict:
+    """Held-out scores of the collected episodes ("collected") and of each DAgger round ("dagger_round_r")."""
+    from rc_testbed.collect.plan import episode_source
+
+    sources = np.array([episode_source(int(e)) for e in episode_ids])
+    return {("collected" if s == 0 else f"dagger_round_{s}"): regression_report(target[sources == s], pred[sources == s])
+            for s in sorted(set(sources.tolist()))}
+
+
+def _init_weights(model, path: str) -> None:
+    """Start from a checkpoint's weights; its network must be the one being trained, crop and size included."""
+    ckpt = load_checkpoint(path)
+    saved = PolicyConfig.from_dict(ckpt["config"])
+    if saved != model.config:
+        raise CheckpointMismatch(f"--init {path} holds {saved}, but the network to train is {model.config}; "
+                                 "train with the checkpoint's own settings")
+    load_weights(model, ckpt, source=str(path))
 
 
 def plot_losses(history: dict, path: Path, title: str = "") -> None:

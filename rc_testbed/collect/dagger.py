@@ -1,0 +1,185 @@
+"""`rc-testbed dagger`: one DAgger round on a dataset (Ross, Gordon and Bagnell, 2011).
+
+A trained camera policy drives the ego from its own fisheye; the scripted expert
+rides along and labels every frame with what it would have done from that state
+(the clean lane keeper, or the overtaking driver with its phases). With
+probability `beta` per control step the expert's command is executed instead of
+the learner's, which keeps a weak first learner on the track long enough to
+visit the states it drifts into. The episodes are appended to the dataset the
+learner was trained on, so `rc-testbed train --data DS` then trains on the
+aggregate, as DAgger prescribes.
+
+Episode indices of round r start at DAGGER_FIRST_INDEX + (r - 1) * EPISODES_PER_ROUND,
+above every collection episode, and seeds follow `collect.plan.episode_seed`, so
+they stay below the held-out evaluation seeds. Each episode records its round,
+beta and the learner checkpoint (path, training epoch) in its attributes; the
+round's settings are added to dataset.json under "dagger_rounds". A round resumes
+per episode, like `collect`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rc_testbed import suite
+from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, scenario
+from rc_testbed.collect.plan import (
+    DAGGER_FIRST_INDEX, EPISODE_SEED_STRIDE, EPISODES_PER_ROUND, PlanItem, episode_seed, get_plan, schedule,
+)
+from rc_testbed.data import finished_episodes, init_dataset, write_episode
+from rc_testbed.data.writer import update_meta
+from rc_testbed.drivers.dagger import DaggerMix
+from rc_testbed.drivers.lane_keeper import LaneKeeper
+from rc_testbed.drivers.leader import Leader
+from rc_testbed.drivers.overtake import OvertakeDriver
+
+MAX_ROUNDS = (EPISODE_SEED_STRIDE - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """One DAgger round; saved in dataset.json and in every episode it records."""
+
+    learner: str  # checkpoint of the policy that drives (rc-testbed train's best.pt)
+    round: int = 1
+    episodes: int = 40
+    beta: float = 0.3  # probability per control step that the expert's command is executed
+    # Which scenarios the learner drives (collect.plan.PLANS). The overtaking scenarios
+    # hold lane keeping too: a 12 s episode is ~3 s of overtake and ~9 s of laps.
+    plan: str = "overtake"
+    episode_seconds: float = 12.0
+
+    def __post_init__(self):
+        if not 1 <= self.round <= MAX_ROUNDS:
+            raise ValueError(f"round must be in [1, {MAX_ROUNDS}], got {self.round}")
+        if not 1 <= self.episodes <= EPISODES_PER_ROUND:
+            raise ValueError(f"episodes per round must be in [1, {EPISODES_PER_ROUND}], got {self.episodes}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
+        get_plan(self.plan)
+
+    def episode_index(self, k: int) -> int:
+        return DAGGER_FIRST_INDEX + (self.round - 1) * EPISODES_PER_ROUND + k
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class PixelLearner:
+    """A camera policy (rc_testbed.policy.inference.DrivingPolicy) as a DAgger learner.
+
+    The episode loop hands it the ego's frame with `observe` before every `act`;
+    it runs the network once per frame, so its frame stack stays at 25 Hz.
+    """
+
+    def __init__(self, policy):
+        self.policy = policy
+        self._frame = None
+
+    def reset(self) -> None:
+        self.policy.reset()
+        self._frame = None
+
+    def observe(self, frame: np.ndarray) -> None:
+        self._frame = frame
+
+    def __call__(self, ego, others, time_s: float) -> tuple[float, float]:
+        if self._frame is None:
+            raise RuntimeError("PixelLearner.observe(frame) must be called before each act")
+        steering, throttle = self.policy.act(self._frame)
+        self._frame = None
+        return float(steering), float(throttle)
+
+
+def labelling_expert(item: PlanItem, track, lane: int):
+    """The clean expert whose labels DAgger records: no oscillation, no noise."""
+    return OvertakeDriver(track, lane) if item.kind == "overtake" else LaneKeeper(track, lane)
+
+
+_LEARNERS: dict[tuple, object] = {}  # loaded checkpoints of this worker process
+
+
+def _learner(path: str):
+    # Keyed by the file's identity too: a retrained RUN/best.pt must not be served from the cache.
+    stat = os.stat(path)
+    key = (os.path.abspath(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _LEARNERS:
+        from rc_testbed.policy.inference import DrivingPolicy
+
+        _LEARNERS.clear()
+        _LEARNERS[key] = DrivingPolicy.from_checkpoint(path, device="cpu")
+    return _LEARNERS[key]
+
+
+def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig):
+    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
+    seed = episode_seed(collect_config.seed, index)
+    rng = np.random.default_rng(seed)
+    episode_config = CollectConfig(**{**collect_config.to_dict(), "episode_seconds": config.episode_seconds})
+    kwargs, spec = scenario(item, episode_config, rng)
+    env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
+    try:
+        track, lane = env.physics.track, env.task.ego_lane
+        learner = PixelLearner(_learner(config.learner))
+        drivers = [DaggerMix(learner, labelling_expert(item, track, lane), config.beta)]
+        if "leader_ratio" in spec:
+            drivers.append(Leader(track, lane, spec["leader_ratio"], episode_config.reference_speed_mps))
+        for driver in drivers:
+            driver.reset(np.random.default_rng(rng.integers(2**31)))
+        cars, state = drive_episode(env, drivers)
+        name = f"dagger_{item.name}"
+        attrs = episode_attrs(env, seed, {**item.to_dict(), "name": name, "kind": "dagger"}, episode_config,
+                              kwargs, spec, dagger=config.to_dict())
+    finally:
+        env.close()
+    return cars, state, attrs
+
+
+def _record_and_write(job) -> tuple[int, int, str]:
+    out_dir, collect_config, config, item, index = job
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    cars, state, attrs = record_dagger_episode(item, index, collect_config, config)
+    write_episode(out_dir, index, cars, state, attrs)
+    return index, sum(len(c["gate"]) for c in cars), attrs["end_status"]
+
+
+def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: bool = True) -> dict:
+    """Record one round into `dataset_dir` (resuming); returns statistics of the episodes recorded now."""
+    from rc_testbed.collect.runner import run_jobs
+
+    root = Path(dataset_dir)
+    if not (root / "dataset.json").exists():
+        raise FileNotFoundError(f"{root} is not a dataset (no dataset.json): run `rc-testbed collect --out {root}` first")
+    if not Path(config.learner).is_file():
+        raise FileNotFoundError(f"learner checkpoint {config.learner} not found (train one with `rc-testbed train`)")
+    from rc_testbed.data import DatasetError
+    from rc_testbed.policy.checkpoint import load_checkpoint
+
+    meta = init_dataset(root, {})  # reopen: checks the schema version, removes stale temporaries
+    collect_config = CollectConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()})
+    if collect_config.episodes > DAGGER_FIRST_INDEX:
+        raise DatasetError(f"{root} was collected with {collect_config.episodes} episodes; DAgger rounds start at "
+                           f"episode {DAGGER_FIRST_INDEX} and would mix with them")
+    if not any(e < DAGGER_FIRST_INDEX for e in finished_episodes(root)):
+        raise DatasetError(f"{root} has no collected episodes to extend (run or resume `rc-testbed collect`)")
+    rounds = {r["round"]: r for r in meta.get("dagger_rounds", [])}
+    old = rounds.get(config.round)
+    if old is not None and {k: old[k] for k in config.to_dict()} != json.loads(json.dumps(config.to_dict())):
+        raise DatasetError(f"{root}: DAgger round {config.round} was recorded with other settings ({old}); "
+                           f"resume it with those, or record round {max(rounds) + 1}")
+    rounds[config.round] = {**config.to_dict(), "learner_epoch": load_checkpoint(config.learner).get("epoch")}
+    update_meta(root, "dagger_rounds", [rounds[r] for r in sorted(rounds)])
+
+    plan = get_plan(config.plan)
+    order = schedule(plan, config.episodes)
+    done = finished_episodes(root)
+    jobs = [(str(root), collect_config, config, plan[order[k]], config.episode_index(k))
+            for k in range(config.episodes) if config.episode_index(k) not in done]
+    stats = run_jobs(root, jobs, workers, _record_and_write, f"dagger round {config.round}", progress)
+    stats["episodes_skipped"] = config.episodes - len(jobs)
+    return stats
