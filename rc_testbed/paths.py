@@ -5,6 +5,8 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ASSETS_DIR = REPO_ROOT / "assets"
 TASKS_DIR = REPO_ROOT / "tasks"
+# The 3D-CNN this project trained with tools/train_shipped_policy.sh (see assets/policies/README.md).
+SHIPPED_POLICY = ASSETS_DIR / "policies" / "cnn3d_dagger.pt"
 
 
 def asset(name: str) -> Path:

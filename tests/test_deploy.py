@@ -99,3 +99,13 @@ def test_evaluation_video_shows_fisheye_beside_chase(tmp_path):
     video = tmp_path / results["per_trial"][0]["video"]
     frames = imageio.mimread(video)
     assert len(frames) == 51 and frames[0].shape == (240, 560, 3)
+
+
+@pytest.mark.slow
+def test_trials_in_worker_processes_score_exactly_as_in_one(tmp_path):
+    config = EvalConfig(task="overtake_corner", trials=4, trial_seconds=4.0, video_trial=None)
+    one = evaluate("expert", config, tmp_path / "one", progress=False)
+    two = evaluate("expert", EvalConfig(**{**config.to_dict(), "workers": 2}), tmp_path / "two", progress=False)
+    assert two["per_trial"] == one["per_trial"]  # same seeds, same order, same scores
+    assert two["policy"] == one["policy"] == "expert"
+    assert two["config"]["workers"] == 2

@@ -12,7 +12,10 @@ def register(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=d.episodes)
     p.add_argument("--episode-seconds", type=float, default=d.episode_seconds)
     p.add_argument("--workers", type=int, default=d.workers)
-    p.add_argument("--epochs", type=int, default=d.epochs)
+    p.add_argument("--epochs", type=int, default=d.epochs, help="behavioural-cloning epochs")
+    p.add_argument("--dagger-rounds", type=int, default=d.dagger_rounds, help="0: behavioural cloning only")
+    p.add_argument("--dagger-episodes", type=int, default=d.dagger_episodes, help="episodes per DAgger round")
+    p.add_argument("--dagger-epochs", type=int, default=d.dagger_epochs, help="fine-tuning epochs per round")
     p.add_argument("--trials", type=int, default=d.trials, help="closed-loop trials per task and policy")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--device", default=d.device, choices=["auto", "cpu", "cuda"])
@@ -23,7 +26,8 @@ def _main(args) -> int:
     from rc_testbed.deploy.demo import DemoConfig, run_demo
 
     config = DemoConfig(episodes=args.episodes, episode_seconds=args.episode_seconds, workers=args.workers,
-                        epochs=args.epochs, trials=args.trials, seed=args.seed, device=args.device)
+                        epochs=args.epochs, dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
+                        dagger_epochs=args.dagger_epochs, trials=args.trials, seed=args.seed, device=args.device)
     report = run_demo(args.out, config)
     print(report.read_text())
     print(f"report: {report}")

@@ -14,6 +14,7 @@ def register(subparsers) -> None:
     p.add_argument("--trial-seconds", type=float, default=12.0)
     p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock, as on the car")
     p.add_argument("--no-video", action="store_true")
+    p.add_argument("--workers", type=int, default=1, help="processes running trials at once (one per core)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
@@ -40,6 +41,7 @@ def _main(args) -> int:
         realtime=args.realtime,
         video_trial=None if args.no_video else 0,
         device=device,
+        workers=args.workers,
     )
     results = evaluate(args.policy, config, args.out, progress=not args.no_progress)
     print(markdown_table([results]))

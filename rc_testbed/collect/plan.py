@@ -71,6 +71,15 @@ PLANS: dict[str, tuple[PlanItem, ...]] = {
         PlanItem("overtake_slower_straight", "overtake", "overtake_straight_moving", 0.25, "slower"),
         PlanItem("overtake_slower_corner", "overtake", "overtake_corner_moving", 0.25, "slower"),
     ),
+    # One place at a time: e.g. a DAgger round aimed at the case a policy fails.
+    "overtake_corner": (
+        PlanItem("overtake_stationary_corner", "overtake", "overtake_corner", 0.5, "stationary"),
+        PlanItem("overtake_slower_corner", "overtake", "overtake_corner_moving", 0.5, "slower"),
+    ),
+    "overtake_straight": (
+        PlanItem("overtake_stationary_straight", "overtake", "overtake_straight", 0.5, "stationary"),
+        PlanItem("overtake_slower_straight", "overtake", "overtake_straight_moving", 0.5, "slower"),
+    ),
     "dart": (
         PlanItem("dart_solo", "dart", "lane_keep", 0.5),
         PlanItem("overtake_stationary_straight", "overtake", "overtake_straight", 0.25, "stationary"),

@@ -2,12 +2,16 @@
 
 1. collect a small dataset with the scripted expert (the paper's session mix),
 2. train the 3D-CNN by behavioural cloning on it,
-3. evaluate it closed loop at 25 Hz from its own fisheye on Case A (straight) and
-   Case B (corner), beside the scripted expert (the upper bound),
-4. write report.md with Table I / Table II style tables, plots and a video.
+3. one DAgger round: the trained 3D-CNN drives the overtaking scenarios from its
+   own fisheye while the expert labels every frame; the episodes are appended to
+   the dataset and the 3D-CNN is fine-tuned on the aggregate,
+4. evaluate the final 3D-CNN closed loop at 25 Hz from its own fisheye on Case A
+   (straight), Case B (corner) and a lane-keeping lap, beside the behavioural-cloning
+   network it started from and the scripted expert (the upper bound),
+5. write report.md with Table I / Table II style tables, plots and a video.
 
 Every step writes into its own sub-folder, so an interrupted demo resumes where
-it stopped when run again (collection resumes per episode, training per epoch,
+it stopped when run again (collection and DAgger per episode, training per epoch,
 evaluations are skipped when their results exist).
 """
 
@@ -26,8 +30,17 @@ class DemoConfig:
     episodes: int = 80
     episode_seconds: float = 20.0
     workers: int = 2
-    epochs: int = 8
+    epochs: int = 6
+    dagger_rounds: int = 1  # 0: behavioural cloning only
+    dagger_episodes: int = 40
+    dagger_episode_seconds: float = 8.0  # the approach, the pass, a few seconds of laps
+    dagger_beta: float = 0.3
+    dagger_epochs: int = 3  # fine-tuning epochs on the aggregate, per round
+    dagger_lr: float = 5e-4
     trials: int = 10
+    # Also evaluate the shipped 3D-CNN (assets/policies), made by four DAgger rounds
+    # of this pipeline (tools/train_shipped_policy.sh), on the same seeds.
+    evaluate_shipped: bool = True
     tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner", "lane_keep")
     seed: int = 0
     device: str = "auto"
@@ -37,6 +50,8 @@ class DemoConfig:
 
 
 def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
+    from rc_testbed.collect.dagger import DaggerConfig, dagger_round
+    from rc_testbed.paths import SHIPPED_POLICY
     from rc_testbed.collect.episode import CollectConfig
     from rc_testbed.collect.runner import collect, composition
     from rc_testbed.data import open_dataset
@@ -50,39 +65,69 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     timings = {}
 
     start = time.perf_counter()
-    log(f"[1/3] collecting {config.episodes} episodes x {config.episode_seconds:.0f} s with {config.workers} workers")
+    log(f"[1/5] collecting {config.episodes} episodes x {config.episode_seconds:.0f} s with {config.workers} workers")
     collect_config = CollectConfig(episodes=config.episodes, episode_seconds=config.episode_seconds, seed=config.seed)
     collect(out / "dataset", collect_config, workers=config.workers, progress=True)
-    shares = composition(open_dataset(out / "dataset", load_images=False))
     timings["collect_s"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    log(f"[2/3] training the 3D-CNN for {config.epochs} epochs")
+    log(f"[2/5] training the 3D-CNN for {config.epochs} epochs")
     run = out / "cnn3d"
     train_config = replace(TrainConfig(), epochs=config.epochs, seed=config.seed)
-    resume = (run / "checkpoint.pt").exists()
-    metrics = train(train_config, out / "dataset", run, device=config.device, resume=resume)
+    metrics = {"cnn3d": train(train_config, out / "dataset", run, device=config.device,
+                              resume=(run / "checkpoint.pt").exists())}
     timings["train_s"] = time.perf_counter() - start
 
     start = time.perf_counter()
+    policies = {"cnn3d": run}
+    for r in range(1, config.dagger_rounds + 1):
+        log(f"[3/5] DAgger round {r}: {config.dagger_episodes} episodes driven by {run / 'best.pt'}, "
+            f"then {config.dagger_epochs} fine-tuning epochs")
+        dagger = DaggerConfig(learner=str(run / "best.pt"), round=r, episodes=config.dagger_episodes,
+                              beta=config.dagger_beta, episode_seconds=config.dagger_episode_seconds)
+        dagger_round(out / "dataset", dagger, workers=config.workers, progress=True)
+        tuned = out / f"cnn3d_dagger{r}"
+        tune_config = replace(train_config, epochs=config.dagger_epochs, lr=config.dagger_lr,
+                              init_from=str(run / "best.pt"))
+        metrics[tuned.name] = train(tune_config, out / "dataset", tuned, device=config.device,
+                                    resume=(tuned / "checkpoint.pt").exists())
+        run = policies[f"cnn3d_dagger{r}"] = tuned
+    timings["dagger_s"] = time.perf_counter() - start
+    shares = composition(open_dataset(out / "dataset", load_images=False))
+
+    start = time.perf_counter()
     evaluations = {}
+    final = run.name
+    if config.evaluate_shipped and SHIPPED_POLICY.is_file():
+        policies["shipped"] = SHIPPED_POLICY
     for task in config.tasks:
-        for policy in (str(run / "best.pt"), "expert"):
-            name = "cnn3d" if policy != "expert" else "expert"
+        for name, policy in [*policies.items(), ("expert", "expert")]:
             folder = out / f"eval_{task}_{name}"
-            log(f"[3/3] evaluating {name} on {task}: {config.trials} trials")
+            log(f"[4/5] evaluating {name} on {task}: {config.trials} trials")
             if (folder / "results.json").exists():
                 evaluations[(task, name)] = json.loads((folder / "results.json").read_text())
                 continue
             eval_config = EvalConfig(task=task, trials=config.trials, seed=config.seed,
-                                     video_trial=0 if name == "cnn3d" else None,
-                                     device="cpu")
-            evaluations[(task, name)] = evaluate(policy, eval_config, folder, progress=True)
+                                     video_trial=0 if name == final else None, device="cpu",
+                                     workers=config.workers)
+            spec = policy if policy == "expert" else str(policy if policy.suffix == ".pt" else policy / "best.pt")
+            evaluations[(task, name)] = evaluate(spec, eval_config, folder, progress=True)
     timings["evaluate_s"] = time.perf_counter() - start
 
     report = out / "report.md"
     report.write_text(_report(config, shares, metrics, evaluations, timings))
     return report
+
+
+def _table1_row(name: str, metrics: dict) -> str:
+    def pct(m):
+        return f"{100 * m['r2_steering']:.0f} % | {100 * m['r2_throttle']:.0f} %"
+
+    parts = metrics.get("held_out_by_source")
+    if not parts:
+        return f"| {name} | {pct(metrics)} | 98 % / 92 % |"
+    rows = [f"| {name}, {source} episodes | {pct(m)} | 98 % / 92 % |" for source, m in parts.items()]
+    return "\n".join(rows)
 
 
 def _report(config, shares, metrics, evaluations, timings) -> str:
@@ -94,7 +139,7 @@ def _report(config, shares, metrics, evaluations, timings) -> str:
         "",
         f"Made by `rc-testbed demo` with {json.dumps(config.to_dict())}.",
         f"Wall time: collect {timings['collect_s']:.0f} s, train {timings['train_s']:.0f} s, "
-        f"evaluate {timings['evaluate_s']:.0f} s, total {total / 60:.1f} min.",
+        f"DAgger {timings['dagger_s']:.0f} s, evaluate {timings['evaluate_s']:.0f} s, total {total / 60:.1f} min.",
         "",
         "## Dataset",
         "",
@@ -106,9 +151,14 @@ def _report(config, shares, metrics, evaluations, timings) -> str:
         "",
         "| model | R2 steering | R2 throttle | paper |",
         "|---|---|---|---|",
-        f"| 3D-CNN (this run) | {100 * metrics['r2_steering']:.0f} % | {100 * metrics['r2_throttle']:.0f} % | 98 % / 92 % |",
+        *[_table1_row(name, m) for name, m in metrics.items()],
         "",
-        "![loss](cnn3d/loss.png)",
+        "cnn3d: behavioural cloning on the expert's data; cnn3d_daggerN: fine-tuned after DAgger round N, scored "
+        "on held-out collected episodes (the same ones as cnn3d) and held-out DAgger episodes. In the closed-loop "
+        "table, `shipped` is the 3D-CNN in assets/policies (four DAgger rounds of this pipeline, "
+        "tools/train_shipped_policy.sh), on the same seeds.",
+        "",
+        *[f"![loss {name}]({name}/loss.png)" for name in metrics],
         "",
         "## Closed loop at 25 Hz (Table II form, held-out seeds)",
         "",

@@ -47,6 +47,7 @@ class EvalConfig:
     realtime: bool = False
     video_trial: int | None = 0  # which trial gets an MP4 (None: none)
     device: str = "cpu"
+    workers: int = 1  # processes running trials at once (scores do not depend on it)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -69,47 +70,87 @@ def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
 
 
 def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = True, policy=None) -> dict:
-    """Run the trials, write results.json, table.md, trajectories.png (and a video); return the results."""
+    """Run the trials, write results.json, table.md, trajectories.png (and a video); return the results.
+
+    With `config.workers` > 1 the trials run in that many processes, each loading
+    `policy_spec` itself (a `policy` object given here always runs in this process).
+    """
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    policy = policy or load_policy(policy_spec, device=config.device)
+    parallel = config.workers > 1 and policy is None and config.trials > 1
+    if not parallel:
+        policy = policy or load_policy(policy_spec, device=config.device)
     is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
-    rows, traces, trajectories = [], [], []
-    kwargs = task_kwargs(config, policy.needs_pixels or config.video_trial is not None)
-    for trial in tqdm(range(config.trials), desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr):
-        env = suite.load("track", config.task, task_kwargs={"random": trial_seed(config.seed, trial), **kwargs})
-        try:
-            recorder = None
-            if trial == config.video_trial:
-                from rc_testbed.deploy.video import FrameRecorder
+    jobs = [(policy_spec, config, trial, str(out_dir)) for trial in range(config.trials)]
+    bar = tqdm(total=config.trials, desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr)
+    outcomes = []
+    if parallel:
+        import multiprocessing
 
-                recorder = FrameRecorder(env)
-            trace = run_episode(env, policy, realtime=config.realtime, video=recorder)
-            passed = bool(getattr(env.task, "passed", False)) if is_overtake else None
-            row = trial_scores(env.physics.track, trace, env.task.status, passed, is_overtake)
-            row["seed"] = trial_seed(config.seed, trial)
-            rows.append(row)
-            traces.append(trace)
-            trajectories.append(np.asarray(trace.poses))
-            if recorder is not None:
-                recorder.close()
-                from rc_testbed.deploy.video import write_video
-
-                row["video"] = write_video(out_dir / f"trial_{trial:02d}.mp4", trace.frames)
-                trace.frames.clear()
-            track = env.physics.track
-        finally:
-            env.close()
-    results = aggregate(rows, config, getattr(policy, "name", policy_spec), is_overtake, timing_summary(traces))
+        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
+            for outcome in pool.imap(_trial_job, jobs):
+                outcomes.append(outcome)
+                bar.update(1)
+    else:
+        for job in jobs:
+            outcomes.append((*run_trial(policy, *job[1:]), getattr(policy, "name", policy_spec)))
+            bar.update(1)
+    bar.close()
+    rows = [row for row, _, _, _ in outcomes]
+    traces = [trace for _, trace, _, _ in outcomes]
+    track, name = outcomes[-1][2], outcomes[-1][3]
+    results = aggregate(rows, config, name, is_overtake, timing_summary(traces))
     (out_dir / "results.json").write_text(json.dumps(results, indent=2))
     (out_dir / "table.md").write_text(markdown_table([results]))
     from rc_testbed.deploy.plots import plot_trajectories
 
-    plot_trajectories(track, trajectories, [r["status"] for r in rows], out_dir / "trajectories.png",
-                      title=f"{results['policy']} on {config.task}")
+    plot_trajectories(track, [np.asarray(t.poses) for t in traces], [r["status"] for r in rows],
+                      out_dir / "trajectories.png", title=f"{results['policy']} on {config.task}")
     return results
+
+
+def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
+    """One trial: (its results row, its trace without video frames, the track)."""
+    is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
+    kwargs = task_kwargs(config, policy.needs_pixels or config.video_trial is not None)
+    env = suite.load("track", config.task, task_kwargs={"random": trial_seed(config.seed, trial), **kwargs})
+    try:
+        recorder = None
+        if trial == config.video_trial:
+            from rc_testbed.deploy.video import FrameRecorder
+
+            recorder = FrameRecorder(env)
+        trace = run_episode(env, policy, realtime=config.realtime, video=recorder)
+        passed = bool(getattr(env.task, "passed", False)) if is_overtake else None
+        row = trial_scores(env.physics.track, trace, env.task.status, passed, is_overtake)
+        row["seed"] = trial_seed(config.seed, trial)
+        if recorder is not None:
+            recorder.close()
+            from rc_testbed.deploy.video import write_video
+
+            row["video"] = write_video(Path(out_dir) / f"trial_{trial:02d}.mp4", trace.frames)
+            trace.frames.clear()
+        return row, trace, env.physics.track
+    finally:
+        env.close()
+
+
+_POLICIES: dict[tuple, object] = {}  # the policy a worker process loaded
+
+
+def _trial_job(job):
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    spec, config, trial, out_dir = job
+    key = (spec, config.device)
+    if key not in _POLICIES:
+        _POLICIES.clear()
+        _POLICIES[key] = load_policy(spec, device=config.device)
+    policy = _POLICIES[key]
+    return (*run_trial(policy, config, trial, out_dir), getattr(policy, "name", spec))
 
 
 def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool,

@@ -28,7 +28,7 @@ class CheckpointPolicy:
 
         path = Path(path)
         driver = DrivingPolicy.from_checkpoint(path, device=device)
-        return cls(driver, f"{driver.config.arch}:{path.name}")
+        return cls(driver, f"{driver.config.arch}:{path.parent.name}/{path.name}")
 
     def reset(self) -> None:
         self.driver.reset()
