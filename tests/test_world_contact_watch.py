@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from rc_testbed import suite
-from rc_testbed.world.contact_watch import ContactWatch
+from rc_testbed.world.contact_watch import MAX_CLOSING_SPEED_MPS, ContactWatch
+
+MAX_REACH_M = MAX_CLOSING_SPEED_MPS * 0.04  # one control step
 from rc_testbed.world.scene import pose_on_track, set_car_pose
 
 
@@ -105,3 +107,46 @@ def test_car_spheres_hold_every_car_geom_and_planes_are_always_in_reach():
     watch = ContactWatch(model, [1], [{2}], floor_geom=0)
     assert watch.always
     assert list(watch.obstacles) == [1]
+
+
+def test_box_distance_matches_a_brute_force_reference():
+    from rc_testbed.world.contact_watch import box_distances
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        quat = rng.normal(size=4)
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, quat / np.linalg.norm(quat))
+        rotation = rotation.reshape(3, 3)
+        centre, half = rng.normal(size=3), rng.uniform(0.1, 2.0, 3)
+        point = rng.normal(size=3) * 3
+        # Brute force: the nearest of many points sampled on and in the box.
+        grid = np.stack(np.meshgrid(*[np.linspace(-h, h, 41) for h in half], indexing="ij"), -1).reshape(-1, 3)
+        nearest = np.min(np.linalg.norm(centre + grid @ rotation.T - point, axis=1))
+        got = box_distances(point[None], centre[None], rotation[None], half[None])[0, 0]
+        assert got <= nearest + 1e-9 and got >= nearest - 0.05 * half.max()
+
+
+def test_arena_walls_are_in_reach_only_near_them():
+    from rc_testbed.world.contact_watch import box_distances
+
+    env = suite.load("arena", "obstacle_avoid_static")
+    env.reset()
+    physics = env.physics
+    model, data = physics.model.ptr, physics.data.ptr
+    watch = physics.contact_watch
+    walls = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("wall_north", "wall_east")]
+    assert set(walls) <= set(watch.boxes) and not watch.always  # walls are boxes, not huge spheres
+    car = data.xpos[physics.fleet.handles[0].body_id][None]
+    wall_gaps = box_distances(car, data.geom_xpos[walls], data.geom_xmat[walls].reshape(-1, 3, 3),
+                              model.geom_size[walls]) - watch.car_radii[0]
+    assert np.all(wall_gaps > MAX_REACH_M)  # the ego starts >= 1.5 m from every wall
+
+    east = walls[1]
+    x_face = data.geom_xpos[east][0] - model.geom_size[east][0]  # the wall's inner face
+    set_car_pose(model, data, 0, x_face - 0.5, 0.0, 0.0, 0.0)
+    mujoco.mj_forward(model, data)
+    car = data.xpos[physics.fleet.handles[0].body_id][None]
+    gap = box_distances(car, data.geom_xpos[[east]], data.geom_xmat[[east]].reshape(-1, 3, 3), model.geom_size[[east]])
+    assert gap[0, 0] - watch.car_radii[0] < MAX_REACH_M  # now the wall itself is within reach
+    assert watch.in_reach(data, 0.04)

@@ -7,11 +7,12 @@ that knocked the stationary car over scored as "time_up", not "crashed"). Checki
 every physics step costs about a third of the physics time, so it is done only when
 a car is within reach of something it could touch before the control step ends.
 
-Reach is a bounding-sphere test: each car is a sphere about its chassis body that
-holds all of its geoms, each other colliding geom is its own bounding sphere
-(`geom_rbound`; planes and other unbounded geoms are always in reach), and the gap
-between two spheres must exceed what a closing speed of `max_closing_speed_mps`
-covers in the step's duration.
+Reach is a bounding-volume test: each car is a sphere about its chassis body that
+holds all of its geoms; an obstacle box (a wall) is its own oriented box, any other
+colliding geom its bounding sphere (`geom_rbound`; planes and other unbounded geoms
+are always in reach); the gap between a car and an obstacle must exceed what a
+closing speed of `max_closing_speed_mps` covers in the step's duration. (Boxes are
+not spheres because an arena wall's bounding sphere holds most of the arena.)
 """
 
 from __future__ import annotations
@@ -48,7 +49,11 @@ class ContactWatch:
         self.car_bodies = np.asarray(car_bodies, dtype=int)
         self.car_radii = np.array([car_bounding_radius(model, b, g) for b, g in zip(car_bodies, car_geoms)])
         owned = set().union(*car_geoms) | {floor_geom}
-        self.obstacles = colliding_geoms(model, owned)
+        obstacles = colliding_geoms(model, owned)
+        is_box = model.geom_type[obstacles] == mujoco.mjtGeom.mjGEOM_BOX
+        self.boxes = obstacles[is_box]
+        self.box_half_sizes = model.geom_size[self.boxes].copy()
+        self.obstacles = obstacles[~is_box]  # bounded by spheres
         self.obstacle_radii = model.geom_rbound[self.obstacles].copy()
         unbounded = (model.geom_type[self.obstacles] == mujoco.mjtGeom.mjGEOM_PLANE) | (self.obstacle_radii <= 0)
         self.always = bool(unbounded.any())
@@ -70,4 +75,16 @@ class ContactWatch:
             gaps -= self.car_radii[:, None] + self.obstacle_radii[None]
             if (gaps < reach).any():
                 return True
+        if len(self.boxes):
+            gaps = box_distances(cars, data.geom_xpos[self.boxes], data.geom_xmat[self.boxes].reshape(-1, 3, 3),
+                                 self.box_half_sizes) - self.car_radii[:, None]
+            if (gaps < reach).any():
+                return True
         return False
+
+
+def box_distances(points: np.ndarray, centres: np.ndarray, rotations: np.ndarray, half_sizes: np.ndarray) -> np.ndarray:
+    """(P, B) distances (m) from points (P, 3) to oriented boxes (B: centre, world-from-box rotation, half sizes); 0 inside."""
+    local = np.einsum("pbj,bjk->pbk", points[:, None] - centres[None], rotations)  # R^T (p - c) for each box
+    outside = np.maximum(np.abs(local) - half_sizes[None], 0.0)
+    return np.linalg.norm(outside, axis=-1)
