@@ -38,7 +38,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; finished work is kept on disk", file=sys.stderr)
         return 130
+    except _user_errors() as err:
+        # Bad input (a missing file, a damaged dataset, a checkpoint of another network,
+        # no GL back end): the message says what to do; a traceback would bury it.
+        print(f"rc-testbed {args.command}: error: {err}", file=sys.stderr)
+        return 2
     return int(result or 0)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from rc_testbed.data.schema import DatasetError
+    from rc_testbed.gl import GLUnavailableError
+    from rc_testbed.world.commands import CommandError
+
+    errors = [FileNotFoundError, DatasetError, GLUnavailableError, CommandError]
+    if "torch" in sys.modules:  # only a command that loaded torch can meet a bad checkpoint
+        from rc_testbed.policy.checkpoint import CheckpointMismatch
+
+        errors.append(CheckpointMismatch)
+    return tuple(errors)
 
 
 if __name__ == "__main__":
