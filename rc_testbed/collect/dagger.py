@@ -27,16 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from rc_testbed import suite
-from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, scenario
+from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, make_drivers, scenario
 from rc_testbed.collect.plan import (
     DAGGER_FIRST_INDEX, EPISODE_SEED_STRIDE, EPISODES_PER_ROUND, PlanItem, episode_seed, get_plan, schedule,
 )
 from rc_testbed.data import finished_episodes, init_dataset, write_episode
 from rc_testbed.data.writer import update_meta
 from rc_testbed.drivers.dagger import DaggerMix
-from rc_testbed.drivers.lane_keeper import LaneKeeper
-from rc_testbed.drivers.leader import Leader
-from rc_testbed.drivers.overtake import OvertakeDriver
 
 MAX_ROUNDS = (EPISODE_SEED_STRIDE - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND
 
@@ -96,26 +93,6 @@ class PixelLearner:
         return float(steering), float(throttle)
 
 
-def labelling_expert(item: PlanItem, track, lane: int):
-    """The clean expert whose labels DAgger records: no oscillation, no noise."""
-    return OvertakeDriver(track, lane) if item.kind == "overtake" else LaneKeeper(track, lane)
-
-
-_LEARNERS: dict[tuple, object] = {}  # loaded checkpoints of this worker process
-
-
-def _learner(path: str):
-    # Keyed by the file's identity too: a retrained RUN/best.pt must not be served from the cache.
-    stat = os.stat(path)
-    key = (os.path.abspath(path), stat.st_mtime_ns, stat.st_size)
-    if key not in _LEARNERS:
-        from rc_testbed.policy.inference import DrivingPolicy
-
-        _LEARNERS.clear()
-        _LEARNERS[key] = DrivingPolicy.from_checkpoint(path, device="cpu")
-    return _LEARNERS[key]
-
-
 def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig):
     """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
     seed = episode_seed(collect_config.seed, index)
@@ -124,11 +101,11 @@ def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectCon
     kwargs, spec = scenario(item, episode_config, rng)
     env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
     try:
-        track, lane = env.physics.track, env.task.ego_lane
-        learner = PixelLearner(_learner(config.learner))
-        drivers = [DaggerMix(learner, labelling_expert(item, track, lane), config.beta)]
-        if "leader_ratio" in spec:
-            drivers.append(Leader(track, lane, spec["leader_ratio"], episode_config.reference_speed_mps))
+        from rc_testbed.deploy.policies import cached_policy
+
+        drivers = make_drivers(item, spec, env, episode_config, clean=True)
+        learner = PixelLearner(cached_policy(config.learner).driver)
+        drivers[0] = DaggerMix(learner, drivers[0], config.beta)
         for driver in drivers:
             driver.reset(np.random.default_rng(rng.integers(2**31)))
         cars, state = drive_episode(env, drivers)

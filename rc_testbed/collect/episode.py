@@ -63,10 +63,16 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
     return kwargs, spec
 
 
-def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig) -> list:
-    """One expert per recorded (acting) car."""
+def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig, clean: bool = False) -> list:
+    """One expert per recorded (acting) car.
+
+    clean: the ego's expert without oscillation or noise (a lane keeper for recovery
+    and DART sessions), as DAgger's labeller.
+    """
     track = env.physics.track
     lane = env.task.ego_lane
+    if clean and item.kind in ("recovery", "dart", "laps"):
+        return [LaneKeeper(track, lane)]
     if item.kind == "overtake":
         drivers = [OvertakeDriver(track, lane)]
         if "leader_ratio" in spec:

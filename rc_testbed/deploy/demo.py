@@ -110,8 +110,7 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
             eval_config = EvalConfig(task=task, trials=config.trials, seed=config.seed,
                                      video_trial=0 if name == final else None, device="cpu",
                                      workers=config.workers)
-            spec = policy if policy == "expert" else str(policy if policy.suffix == ".pt" else policy / "best.pt")
-            evaluations[(task, name)] = evaluate(spec, eval_config, folder, progress=True)
+            evaluations[(task, name)] = evaluate(str(policy), eval_config, folder, progress=True)
     timings["evaluate_s"] = time.perf_counter() - start
 
     report = out / "report.md"

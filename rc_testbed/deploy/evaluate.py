@@ -137,19 +137,14 @@ def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
         env.close()
 
 
-_POLICIES: dict[tuple, object] = {}  # the policy a worker process loaded
-
-
 def _trial_job(job):
     import os
 
+    from rc_testbed.deploy.policies import cached_policy
+
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     spec, config, trial, out_dir = job
-    key = (spec, config.device)
-    if key not in _POLICIES:
-        _POLICIES.clear()
-        _POLICIES[key] = load_policy(spec, device=config.device)
-    policy = _POLICIES[key]
+    policy = cached_policy(spec, device=config.device)
     return (*run_trial(policy, config, trial, out_dir), getattr(policy, "name", spec))
 
 

@@ -7,6 +7,7 @@ the expert reads the simulator state (it is the upper bound, not a camera policy
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -95,3 +96,21 @@ def load_policy(spec: str, device: str = "cpu"):
     if not path.exists():
         raise FileNotFoundError(f"policy {spec!r} is neither 'expert' nor an existing checkpoint (looked for {path})")
     return CheckpointPolicy.from_path(path, device=device)
+
+
+_LOADED: dict[tuple, object] = {}  # the policy a worker process loaded last
+
+
+def cached_policy(spec: str, device: str = "cpu"):
+    """`load_policy`, loaded once per process (worker processes reuse it across jobs).
+
+    Keyed by the checkpoint file's identity too, so a retrained RUN/best.pt is reloaded.
+    """
+    key = (spec, device)
+    if spec != "expert":
+        stat = os.stat(spec)
+        key = (os.path.abspath(spec), device, stat.st_mtime_ns, stat.st_size)
+    if key not in _LOADED:
+        _LOADED.clear()
+        _LOADED[key] = load_policy(spec, device=device)
+    return _LOADED[key]
