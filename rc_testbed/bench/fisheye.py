@@ -108,11 +108,18 @@ def run(quick: bool = False) -> list[Figure]:
     pin_frame, pin_close = pinhole_frame(model, data, MOUNTS[0], 160, "fast")
     with (
         FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast") as one_cam,
+        FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast", sky="mujoco") as one_cam_mujoco_sky,
         FisheyeRenderer(model, list(MOUNTS), lens=lens, quality="fast") as two_cams,
     ):
+        sky_mode = one_cam.sky_mode
         try:
             fps = interleaved_fps(
-                {"pin": pin_frame, "one": lambda: one_cam.render(data), "two": lambda: two_cams.render(data)},
+                {
+                    "pin": pin_frame,
+                    "one": lambda: one_cam.render(data),
+                    "one_mujoco_sky": lambda: one_cam_mujoco_sky.render(data),
+                    "two": lambda: two_cams.render(data),
+                },
                 seconds,
             )
         finally:
@@ -121,7 +128,9 @@ def run(quick: bool = False) -> list[Figure]:
     rounds = "medians of 7 interleaved rounds"
     figures = [
         Figure("fisheye.pinhole_fps", pin, "frames/s", f"mujoco.Renderer, quality=fast; {note}; {rounds}"),
-        Figure("fisheye.one_mount_fps", one, "frames/s", "185 deg, 5 cube faces, culled, quality=fast"),
+        Figure("fisheye.one_mount_fps", one, "frames/s", f"185 deg, 5 cube faces, culled, sky={sky_mode}, quality=fast"),
+        Figure("fisheye.one_mount_fps_mujoco_sky", fps["one_mujoco_sky"], "frames/s",
+               "the same, MuJoCo drawing the sky on every face (the baseline of the sky table)"),
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
         Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
     ]

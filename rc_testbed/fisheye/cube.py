@@ -159,3 +159,21 @@ def lookup_tables(lens: FisheyeLens, viewports: list[Viewport], n_mounts: int) -
             map_x[m, sel] = vp.x + (a - f.a0) * k - 0.5
             map_y[m, sel] = vp.y + (b - f.b0) * k - 0.5
     return map_x.reshape(n_mounts * n, n), map_y.reshape(n_mounts * n, n)
+
+
+def atlas_directions(viewports: list[Viewport], width_px: int, height_px: int) -> np.ndarray:
+    """Unit ray direction (mount frame) through every atlas pixel's centre, (height_px, width_px, 3) float32.
+
+    Rows follow the atlas (OpenGL: row 0 at the bottom). Pixels that no viewport
+    covers are 0. Every mount's block of rows holds the same directions.
+    """
+    dirs = np.zeros((height_px, width_px, 3), np.float32)
+    for vp in viewports:
+        f = vp.face
+        k = f.px_per_tan
+        a = f.a0 + (np.arange(f.width_px) + 0.5) / k
+        b = f.b0 + (np.arange(f.height_px) + 0.5) / k
+        rays = (np.asarray(f.forward) + a[None, :, None] * f.right + b[:, None, None] * np.asarray(f.up))
+        rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+        dirs[vp.y:vp.y + f.height_px, vp.x:vp.x + f.width_px] = rays
+    return dirs

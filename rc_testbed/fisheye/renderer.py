@@ -8,7 +8,9 @@ images. On llvmpipe the per-call overhead and the readback dominate small
 images, so batching every face of every mount into one buffer is what keeps a
 185 deg fisheye near the cost of a single pinhole frame (see rc_testbed.bench.fisheye).
 Each face also skips the geoms wholly outside its frustum (rc_testbed.fisheye.culling),
-which leaves the image unchanged and saves the draws no face would show.
+which leaves the image unchanged and saves the draws no face would show, and a sky
+that depends only on elevation is painted once per fisheye image from a calibrated
+table instead of on every face (rc_testbed.fisheye.sky).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import mujoco
 import numpy as np
 
 from rc_testbed import gl
-from rc_testbed.fisheye import cube, culling
+from rc_testbed.fisheye import cube, culling, sky
 from rc_testbed.fisheye.geom_table import geom_table
 from rc_testbed.fisheye.lens import FisheyeLens
 
@@ -29,6 +31,8 @@ from rc_testbed.fisheye.lens import FisheyeLens
 _NO_GEOM = int(mujoco.mjtGeom.mjGEOM_NONE)
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 _OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
+_SKYBOX_FLAG = mujoco.mjtRndFlag.mjRND_SKYBOX
+SKY_MODES = ("auto", "mujoco")
 
 
 def camera_names(model: mujoco.MjModel) -> list[str]:
@@ -64,6 +68,12 @@ class FisheyeRenderer:
     frustum; it never changes the image, and it switches itself off while the
     scene draws shadows or reflections (which can bring off-screen geoms into view),
     and if this MuJoCo's geom struct is not the layout geom_table expects.
+
+    `sky="auto"` paints the skybox once per image from a table calibrated against
+    MuJoCo's own sky when that sky depends on elevation alone (MuJoCo's gradient
+    builtin does) and the scene has no MSAA, reflections, fog or model transform;
+    otherwise, or with `sky="mujoco"`, MuJoCo draws it on every face. `sky_mode`
+    says which: "table", "mujoco" or "none" (the model has no skybox).
     """
 
     def __init__(
@@ -75,7 +85,10 @@ class FisheyeRenderer:
         face_px: int | None = None,
         max_geom: int = 10000,
         cull: bool = True,
+        sky: str = "auto",
     ) -> None:
+        if sky not in SKY_MODES:
+            raise ValueError(f"sky must be one of {SKY_MODES}, got {sky!r}")
         self._gl_context = None
         self._mjr_context = None
         self.model = model
@@ -92,6 +105,11 @@ class FisheyeRenderer:
         # Fixed-point tables make remap about twice as fast as float ones.
         self._map1, self._map2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
         self._atlas = np.empty((self._atlas_h, self._atlas_w, 3), np.uint8)
+        self._depth = np.empty((self._atlas_h, self._atlas_w), np.float32)
+        # Mount-frame ray of every atlas pixel of one mount's row (all rows hold the same).
+        row_h = self._atlas_h // n
+        rays = cube.atlas_directions(self._viewports, self._atlas_w, self._atlas_h)[:row_h].reshape(-1, 3)
+        self._atlas_rays_t = np.ascontiguousarray(rays.T)  # (3, pixels): float32 matmul in row order is fastest
         self._rects = [mujoco.MjrRect(vp.x, vp.y, vp.face.width_px, vp.face.height_px) for vp in self._viewports]
         self._atlas_rect = mujoco.MjrRect(0, 0, self._atlas_w, self._atlas_h)
         # Face orientations per viewport, in the mount frame: (V, 2, 3) [forward, up].
@@ -110,6 +128,9 @@ class FisheyeRenderer:
 
         self._gl_context = gl.create_context(self._atlas_w, self._atlas_h)
         self._mjr_context = self._make_mjr_context(model)
+        self._sky_lut = None
+        self.sky_calibration_error = None  # levels between orientations' sky tables, when calibrated
+        self.sky_mode = self._choose_sky(sky)
 
     def _make_mjr_context(self, model: mujoco.MjModel) -> mujoco.MjrContext:
         # MjrContext reads MSAA and shadow-map sizes from the model; set them for
@@ -145,29 +166,97 @@ class FisheyeRenderer:
         return self.lens.intrinsics()
 
     def render_atlas(self, data: mujoco.MjData) -> np.ndarray:
-        """Draw every face of every mount and read the atlas back, (H, W, 3) uint8, bottom row first."""
+        """Draw every face of every mount and read the atlas back, (H, W, 3) uint8, bottom row first.
+
+        With `sky_mode == "table"` the sky is painted from the table where no face drew.
+        """
+        self._check_open()
+        rot = data.cam_xmat[self._cam_ids].reshape(-1, 3, 3)  # (M, 3, 3), columns = camera axes
+        pos = data.cam_xpos[self._cam_ids]
+        mujoco.mjv_updateScene(self.model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL,
+                               self._scene)
+        self._draw_atlas(rot, pos, sky_in_faces=self._sky_lut is None)
+        return self._atlas
+
+    def _check_open(self) -> None:
         if self._mjr_context is None:
             raise RuntimeError("FisheyeRenderer.render() called after close(); create a new renderer")
         self._gl_context.make_current()
-        model, scene = self.model, self._scene
-        mujoco.mjv_updateScene(model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, scene)
-        extent = model.stat.extent
-        near = float(model.vis.map.znear * extent)
-        far = float(model.vis.map.zfar * extent)
+
+    def _near_far(self) -> tuple[float, float]:
+        extent = self.model.stat.extent
+        return float(self.model.vis.map.znear * extent), float(self.model.vis.map.zfar * extent)
+
+    def _draw_atlas(self, rot: np.ndarray, pos: np.ndarray, sky_in_faces: bool) -> None:
+        """Draw the updated scene's faces for mounts at (rot, pos) and read colour (and depth) back."""
+        scene = self._scene
+        near, far = self._near_far()
         # World-frame forward/up of every face: mount rotation times face axes.
-        rot = data.cam_xmat[self._cam_ids].reshape(-1, 3, 3)  # (M, 3, 3), columns = camera axes
-        pos = data.cam_xpos[self._cam_ids]
         forward = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 0])  # (V, 3)
         up = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 1])
         culled = self._face_geom_types(rot, pos, near, far)
         own_types, face_types = culled if culled is not None else (None, None)
+        sky_flag = scene.flags[_SKYBOX_FLAG]
+        scene.flags[_SKYBOX_FLAG] = sky_flag and sky_in_faces
         try:
             self._render_faces(scene, pos, forward, up, near, far, face_types)
         finally:
+            scene.flags[_SKYBOX_FLAG] = sky_flag
             if own_types is not None:
                 self._set_geom_types(own_types)  # leave the scene as mjv_updateScene made it
-        mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
-        return self._atlas
+        if sky_in_faces:
+            mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
+        else:
+            # Depth tells which pixels no face drew on: where the table sky goes.
+            mujoco.mjr_readPixels(self._atlas, self._depth, self._atlas_rect, self._mjr_context)
+            self._paint_sky(rot)
+
+    # -- the sky ---------------------------------------------------------------------------
+
+    def _choose_sky(self, sky_option: str) -> str:
+        """'table' (and fit self._sky_lut), 'mujoco' or 'none'; see the class docstring."""
+        model, scene = self.model, self._scene
+        has_skybox = bool(np.any(model.tex_type == mujoco.mjtTexture.mjTEXTURE_SKYBOX))
+        if not has_skybox or not scene.flags[_SKYBOX_FLAG]:
+            return "none"
+        if (
+            sky_option == "mujoco"
+            or self.quality.offsamples  # MSAA blends edges with the empty background
+            or scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
+            or scene.flags[mujoco.mjtRndFlag.mjRND_FOG]
+            or scene.enabletransform
+        ):
+            return "mujoco"
+        self._check_open()
+        mujoco.mjv_updateScene(model, mujoco.MjData(model), self._option, None, self._camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, scene)
+        scene.ngeom = 0  # nothing but the skybox, which mjr_render draws from the model
+        samples = [self._sky_samples(sky.level_mount(yaw, pitch)) for yaw, pitch in sky.CALIBRATION_MOUNTS]
+        self.sky_calibration_error = sky.tables_agree([sky.fit_sky_table(z, c) for z, c in samples])
+        if self.sky_calibration_error > sky.AGREE_LEVELS:
+            return "mujoco"  # the sky varies with azimuth: only MuJoCo can draw it
+        table, _ = sky.fit_sky_table(np.concatenate([z for z, _ in samples]), np.concatenate([c for _, c in samples]))
+        self._sky_lut = sky.lookup_table(table)
+        return "table"
+
+    def _sky_samples(self, mount_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(world z, colour) of every fisheye pixel inside the image circle, every mount at `mount_rot`.
+
+        The scene must hold no geoms, so that the images show MuJoCo's sky alone.
+        """
+        n_mounts = len(self._cam_ids)
+        self._draw_atlas(np.repeat(mount_rot[None], n_mounts, axis=0), np.zeros((n_mounts, 3)), sky_in_faces=True)
+        covered = np.linalg.norm(self._atlas_rays_t, axis=0) > 0  # atlas pixels some face draws
+        colours = self._atlas.reshape(n_mounts, -1, 3)[:, covered].reshape(-1, 3)
+        z = np.tile(mount_rot[2] @ self._atlas_rays_t[:, covered], n_mounts)  # row 2 of R: world z in mount coordinates
+        return z, colours
+
+    def _paint_sky(self, rot: np.ndarray) -> None:
+        """Paint the table sky into the atlas pixels no face drew on, for mounts at `rot` (M, 3, 3)."""
+        empty = cv2.compare(self._depth, 1.0, cv2.CMP_GE)  # 255 where the depth buffer kept its clear value
+        up_in_mounts = rot[:, 2, :].astype(np.float32)  # row 2 of R: world z in mount coordinates
+        z = (up_in_mounts @ self._atlas_rays_t).reshape(self._atlas_h, self._atlas_w)  # world z of each ray
+        cv2.copyTo(sky.sky_image(self._sky_lut, z), empty, self._atlas)
 
     def _render_faces(self, scene, pos, forward, up, near, far, face_types) -> None:
         """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
