@@ -8,12 +8,16 @@
 # resumes: run it again after an interruption.
 #
 #   tools/train_shipped_policy.sh [WORK_DIR]      (default runs/shipped)
+#
+# PLAN=no_recovery tools/train_shipped_policy.sh runs/norec runs the same pipeline
+# without the recovery sessions: the ablation in the README's closed-loop section.
 set -euo pipefail
 W=${1:-runs/shipped}
 RC=${RC:-rc-testbed}
+PLAN=${PLAN:-paper}
 DS=$W/dataset
 
-$RC collect --out "$DS" --episodes 80 --episode-seconds 20 --workers 2 --no-progress
+$RC collect --out "$DS" --plan "$PLAN" --episodes 80 --episode-seconds 20 --workers 2 --no-progress
 $RC train --data "$DS" --arch cnn3d --out "$W/bc" --epochs 8 --resume
 prev=$W/bc/best.pt
 # round  episodes  seconds  plan             fine-tuning epochs
