@@ -25,12 +25,17 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """Sized to finish in about 15 minutes on a 2-core CPU machine (about 25 min of driving)."""
+    """Sized to finish well inside 15 minutes on a 2-core CPU machine (about 25 min of driving).
+
+    Four behavioural-cloning epochs, not more: with six, a fresh run on a busy
+    shared machine took 16.9 min, and a weaker first network is no loss to the
+    DAgger round that follows (it drives itself into more states to label).
+    """
 
     episodes: int = 80
     episode_seconds: float = 20.0
     workers: int = 2
-    epochs: int = 6
+    epochs: int = 4
     dagger_rounds: int = 1  # 0: behavioural cloning only
     dagger_episodes: int = 40
     dagger_episode_seconds: float = 8.0  # the approach, the pass, a few seconds of laps
