@@ -231,7 +231,8 @@ class FisheyeRenderer:
         mujoco.mjv_updateScene(model, mujoco.MjData(model), self._option, None, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL, scene)
         scene.ngeom = 0  # nothing but the skybox, which mjr_render draws from the model
-        samples = [self._sky_samples(sky.level_mount(yaw, pitch)) for yaw, pitch in sky.CALIBRATION_MOUNTS]
+        covered = np.linalg.norm(self._atlas_rays_t, axis=0) > 0  # atlas pixels some face draws
+        samples = [self._sky_samples(sky.level_mount(yaw, pitch), covered) for yaw, pitch in sky.CALIBRATION_MOUNTS]
         self.sky_calibration_error = sky.tables_agree([sky.fit_sky_table(z, c) for z, c in samples])
         if self.sky_calibration_error > sky.AGREE_LEVELS:
             return "mujoco"  # the sky varies with azimuth: only MuJoCo can draw it
@@ -239,14 +240,13 @@ class FisheyeRenderer:
         self._sky_lut = sky.lookup_table(table)
         return "table"
 
-    def _sky_samples(self, mount_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(world z, colour) of every fisheye pixel inside the image circle, every mount at `mount_rot`.
+    def _sky_samples(self, mount_rot: np.ndarray, covered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(world z, colour) of the `covered` atlas pixels of every mount, all mounts at `mount_rot`.
 
-        The scene must hold no geoms, so that the images show MuJoCo's sky alone.
+        The scene must hold no geoms, so that the atlas shows MuJoCo's sky alone.
         """
         n_mounts = len(self._cam_ids)
         self._draw_atlas(np.repeat(mount_rot[None], n_mounts, axis=0), np.zeros((n_mounts, 3)), sky_in_faces=True)
-        covered = np.linalg.norm(self._atlas_rays_t, axis=0) > 0  # atlas pixels some face draws
         colours = self._atlas.reshape(n_mounts, -1, 3)[:, covered].reshape(-1, 3)
         z = np.tile(mount_rot[2] @ self._atlas_rays_t[:, covered], n_mounts)  # row 2 of R: world z in mount coordinates
         return z, colours

@@ -27,10 +27,6 @@ MIN_SAMPLES_PER_BIN = 4
 AGREE_LEVELS = 1.5  # max bin-mean difference between orientations, 8-bit levels
 
 
-def bin_edges(n_bins: int = N_BINS) -> np.ndarray:
-    return np.linspace(-1.0, 1.0, n_bins + 1)
-
-
 def fit_sky_table(z: np.ndarray, colours: np.ndarray, n_bins: int = N_BINS) -> tuple[np.ndarray, np.ndarray]:
     """Mean colour per z bin: ((n_bins, 3) float, (n_bins,) sample counts).
 
