@@ -38,6 +38,25 @@ def test_loss_falls_and_artefacts_written(data_dir, tmp_path):
     assert load_checkpoint(tmp_path / "checkpoint.pt")["epoch"] == 8
 
 
+def test_best_checkpoint_scores_are_those_of_best_pt(tmp_path):
+    """metrics.json's best_checkpoint block scores the weights in best.pt, not the final ones."""
+    from rc_testbed.policy.metrics import regression_report
+    from rc_testbed.policy.train import predict
+
+    ds = synthetic_arrays(episodes=4, frames=40, image_size=64, seed=4)
+    config = TrainConfig(policy=tiny("cnn2d"), epochs=4, batch_size=16, seed=1)
+    m = train(config, ds, tmp_path, device="cpu", verbose=False)
+    best = m["best_checkpoint"]
+    assert best["epoch"] == load_checkpoint(tmp_path / "best.pt")["epoch"] == m["best_epoch"]
+    model, _ = load_model(tmp_path / "best.pt")
+    val_ends = ds.windows(1, 1, gated_only=True, episodes=m["val_episodes"])
+    pred, target = predict(model, WindowLoader(ds, val_ends, 1, 1, 256), torch.device("cpu"))
+    report = regression_report(target, pred)
+    assert best["r2_steering"] == pytest.approx(report["r2_steering"], abs=1e-6)
+    assert best["r2_throttle"] == pytest.approx(report["r2_throttle"], abs=1e-6)
+    assert json.loads((tmp_path / "metrics.json").read_text())["best_checkpoint"] == best
+
+
 @pytest.mark.parametrize("arch", ["cnn3d", "lrcn"])
 def test_stacked_architectures_train(data_dir, tmp_path, arch):
     m = train(TrainConfig(policy=tiny(arch), epochs=2, batch_size=16), data_dir, tmp_path, device="cpu", verbose=False)

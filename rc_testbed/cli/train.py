@@ -46,5 +46,5 @@ def _main(args) -> int:
                          augment=not args.no_augment, seed=args.seed,
                          lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
-    print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_epoch", "val_episodes")}))
+    print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_checkpoint", "val_episodes")}))
     return 0

@@ -6,7 +6,8 @@ writes into out_dir:
     config.json      the TrainConfig (with its PolicyConfig) and the data source
     checkpoint.pt    after every finished epoch: weights, optimizer, epoch, history
     best.pt          the weights of the epoch with the lowest validation loss
-    metrics.json     held-out r2_steering / r2_throttle (final weights) and per-epoch losses
+    metrics.json     held-out r2_steering / r2_throttle of the final weights, the same for
+                     best.pt under best_checkpoint, and per-epoch losses
     loss.png         training and validation loss per epoch
 
 Resuming (`resume=True`) continues after the last finished epoch and ends with the
@@ -204,9 +205,14 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
 
     pred, target = predict(model, val_loader, dev)
     by_source = _report_by_source(ds.episode_id[ends["val"]], target, pred)
+    best_epoch = int(np.argmin(history["val_loss"])) + 1
     metrics = {"arch": pcfg.arch, "epochs": config.epochs, **regression_report(target, pred),
                **({"held_out_by_source": by_source} if len(by_source) > 1 else {}),
-               "best_val_loss": best_val, "best_epoch": int(np.argmin(history["val_loss"])) + 1,
+               "best_val_loss": best_val, "best_epoch": best_epoch,
+               # best.pt is what `rc-testbed evaluate` loads; its scores, beside the final weights' above.
+               "best_checkpoint": {"file": "best.pt", "epoch": best_epoch,
+                                   "r2_steering": history["val_r2_steering"][best_epoch - 1],
+                                   "r2_throttle": history["val_r2_throttle"][best_epoch - 1]},
                "train_windows": int(len(ends["train"])), "val_windows": int(len(ends["val"])),
                "train_episodes": train_eps, "val_episodes": val_eps, "history": history}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
