@@ -148,7 +148,7 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
     """
     root = Path(dataset_dir)
     if not root.is_dir():
-        raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect {root}` first)")
+        raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
     meta = read_meta(root)
     if meta.get("schema_version") != schema.SCHEMA_VERSION:
         raise DatasetError(
