@@ -12,4 +12,12 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 if _os.environ["MUJOCO_GL"] == "egl":
     _os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+# Mesa's llvmpipe (the software rasteriser CPU-only machines get) starts one raster
+# thread per core; for this project's small frames handing each frame to them costs
+# more than they give, and they compete with physics and torch. Measured on 2 cores
+# (README, "Figures"): fisheye 160 px +25 % frames/s, pixel task steps +20-60 %, closed
+# loop +10-30 %; a 640x480 pinhole frame -25 %. GPU drivers ignore the variable.
+# Export LP_NUM_THREADS before starting Python to choose otherwise.
+_os.environ.setdefault("LP_NUM_THREADS", "0")
+
 __version__ = "0.1.0"

@@ -4,6 +4,8 @@ MuJoCo picks its headless back end from MUJOCO_GL when its rendering module is
 first imported (`import rc_testbed` defaults it to "egl"). On machines without a
 GPU, Mesa's llvmpipe serves EGL in software; it works but is 10-100x slower than a
 GPU, so `backend_info()` says which one you got and `rc-testbed doctor` prints it.
+`import rc_testbed` also defaults LP_NUM_THREADS to 0 (llvmpipe rasterises on the
+calling thread: faster for this project's small frames; rc_testbed/__init__.py).
 
 Render quality, measured on the project's 2-core machine (Mesa 22.3 llvmpipe,
 MuJoCo 4.0.1, other jobs sharing the CPUs, so +-30 %), frames/s at 160x160, via
@@ -60,10 +62,12 @@ class BackendInfo:
     version: str  # GL_VERSION
     software: bool  # True for CPU rasterisers (llvmpipe, softpipe, swrast)
     mujoco_version: str
+    llvmpipe_threads: str = ""  # LP_NUM_THREADS when the process started GL ("" = llvmpipe's default)
 
     def summary(self) -> str:
         kind = "software (CPU)" if self.software else "GPU"
-        return f"{self.backend}: {self.renderer} [{kind}], OpenGL {self.version}"
+        threads = f", LP_NUM_THREADS={self.llvmpipe_threads}" if self.software and self.llvmpipe_threads else ""
+        return f"{self.backend}: {self.renderer} [{kind}{threads}], OpenGL {self.version}"
 
 
 def backend_name() -> str:
@@ -146,7 +150,17 @@ def backend_info() -> BackendInfo:
         version=version,
         software=is_software_renderer(renderer),
         mujoco_version=mujoco.__version__,
+        llvmpipe_threads=os.environ.get("LP_NUM_THREADS", ""),
     )
+
+
+def describe_llvmpipe_threads(value: str) -> str:
+    """What an LP_NUM_THREADS value means, for `rc-testbed doctor`."""
+    if not value:
+        return "llvmpipe's default (one raster thread per core)"
+    if value.strip() == "0":
+        return "0: rasterise on the calling thread (rc_testbed's default; faster for small frames)"
+    return f"{value}: raster threads"
 
 
 @dataclass(frozen=True)

@@ -93,3 +93,38 @@ def test_doctor_fails_without_a_backend():
         [sys.executable, "-m", "rc_testbed", "doctor"], env=env, capture_output=True, text=True, timeout=60
     )
     assert out.returncode != 0 and "libegl1" in out.stderr
+
+
+def _child(code: str, **env_changes) -> str:
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    env.update({k: v for k, v in env_changes.items() if v is not None})
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_import_defaults_llvmpipe_to_the_calling_thread_unless_the_user_chose():
+    code = "import os, rc_testbed; print(os.environ['LP_NUM_THREADS'])"
+    assert _child(code) == "0"
+    assert _child(code, LP_NUM_THREADS="3") == "3"
+    info = gl.BackendInfo("egl", "Mesa", "llvmpipe", "4.5", True, mujoco.__version__, llvmpipe_threads="0")
+    assert "LP_NUM_THREADS=0" in info.summary()
+    assert "one raster thread per core" in gl.describe_llvmpipe_threads("")
+
+
+@pytest.mark.render
+def test_llvmpipe_threads_never_change_the_image(tmp_path):
+    # The setting is about speed only: a threaded llvmpipe draws the same pixels.
+    code = (
+        "import sys, mujoco, numpy as np, rc_testbed\n"
+        "from rc_testbed.fisheye import FisheyeRenderer\n"
+        "from rc_testbed.fisheye.demo_scene import MOUNTS, build_demo_scene\n"
+        "m = build_demo_scene(); d = mujoco.MjData(m); mujoco.mj_forward(m, d)\n"
+        "with FisheyeRenderer(m, list(MOUNTS)) as cam: np.save(sys.argv[1], cam.render(d))\n"
+    )
+    for threads in ("0", "2"):
+        _child(code.replace("sys.argv[1]", repr(str(tmp_path / f"lp{threads}.npy"))), LP_NUM_THREADS=threads)
+    a, b = np.load(tmp_path / "lp0.npy"), np.load(tmp_path / "lp2.npy")
+    assert a.std() > 10 and np.array_equal(a, b)

@@ -4,6 +4,10 @@ All figures come from one run on one scene, so their ratio is meaningful on a
 shared, noisy machine. Targets on the project's 2-core llvmpipe machines: one
 185 deg 160x160 fisheye at most 2x one pinhole 160x160 frame; two mounts >= 50 fps.
 
+On llvmpipe the run also measures the same figures in a child process with
+llvmpipe's own threaded default (LP_NUM_THREADS = cores), the baseline of the
+LP_NUM_THREADS=0 that `import rc_testbed` sets (see rc_testbed/__init__.py).
+
 The scene is the project's track scene (rc_testbed.world.scene) when it builds,
 else the fisheye package's own two-car demo scene; the figure notes say which.
 """
@@ -11,6 +15,10 @@ else the fisheye package's own two-car demo scene; the figure notes say which.
 from __future__ import annotations
 
 import copy
+import json
+import os
+import subprocess
+import sys
 import time
 
 import mujoco
@@ -100,18 +108,16 @@ def interleaved_fps(renders: dict, seconds: float, rounds: int = 7) -> dict:
     return {name: float(np.median(r)) for name, r in rates.items()}
 
 
-def run(quick: bool = False) -> list[Figure]:
-    seconds = 0.5 if quick else 3.0
+def measure_core(seconds: float) -> dict:
+    """Interleaved frames/s of the pinhole, one mount (table sky and MuJoCo's sky) and both mounts."""
     model, data, label = bench_scene()
     lens = FisheyeLens(size=160, fov_deg=185.0)
-    note = f"{label}, 160x160, {gl.backend_info().summary()}"
     pin_frame, pin_close = pinhole_frame(model, data, MOUNTS[0], 160, "fast")
     with (
         FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast") as one_cam,
         FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast", sky="mujoco") as one_cam_mujoco_sky,
         FisheyeRenderer(model, list(MOUNTS), lens=lens, quality="fast") as two_cams,
     ):
-        sky_mode = one_cam.sky_mode
         try:
             fps = interleaved_fps(
                 {
@@ -124,18 +130,53 @@ def run(quick: bool = False) -> list[Figure]:
             )
         finally:
             pin_close()
+        return {**fps, "sky_mode": one_cam.sky_mode, "label": label}
+
+
+def measure_core_with_llvmpipe_threads(seconds: float) -> dict:
+    """measure_core in a child process where llvmpipe keeps its own default, one raster thread per core.
+
+    LP_NUM_THREADS is read once per process, when GL starts, so the comparison
+    with rc_testbed's default (0, set on import) needs a second process.
+    """
+    env = {**os.environ, "LP_NUM_THREADS": str(os.cpu_count() or 1)}
+    code = "import json, sys; from rc_testbed.bench.fisheye import measure_core; print(json.dumps(measure_core(float(sys.argv[1]))))"
+    out = subprocess.run([sys.executable, "-c", code, str(seconds)], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run(quick: bool = False) -> list[Figure]:
+    seconds = 0.5 if quick else 3.0
+    fps = measure_core(seconds)
+    info = gl.backend_info()
+    note = f"{fps['label']}, 160x160, {info.summary()}"
     pin, one, two = fps["pin"], fps["one"], fps["two"]
     rounds = "medians of 7 interleaved rounds"
     figures = [
         Figure("fisheye.pinhole_fps", pin, "frames/s", f"mujoco.Renderer, quality=fast; {note}; {rounds}"),
-        Figure("fisheye.one_mount_fps", one, "frames/s", f"185 deg, 5 cube faces, culled, sky={sky_mode}, quality=fast"),
+        Figure("fisheye.one_mount_fps", one, "frames/s", f"185 deg, 5 cube faces, culled, sky={fps['sky_mode']}, quality=fast"),
         Figure("fisheye.one_mount_fps_mujoco_sky", fps["one_mujoco_sky"], "frames/s",
                "the same, MuJoCo drawing the sky on every face (the baseline of the sky table)"),
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
         Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
     ]
+    if info.software and os.environ.get("LP_NUM_THREADS", "").strip() == "0":
+        # The baseline of rc_testbed's LP_NUM_THREADS=0: llvmpipe's own threaded default.
+        threaded = measure_core_with_llvmpipe_threads(seconds)
+        cores = os.cpu_count()
+        figures += [
+            Figure("fisheye.threaded.pinhole_fps", threaded["pin"], "frames/s",
+                   f"the same in a child process with LP_NUM_THREADS={cores} (llvmpipe's default), measured after"),
+            Figure("fisheye.threaded.one_mount_fps", threaded["one"], "frames/s", "ditto"),
+            Figure("fisheye.threaded.two_mounts_fps", threaded["two"], "frames/s", "ditto"),
+            Figure("fisheye.threaded.cost_ratio", threaded["pin"] / threaded["one"], "x pinhole", "ditto, same child run"),
+            Figure("fisheye.cost_ratio_vs_threaded_pinhole", threaded["pin"] / one, "x pinhole",
+                   "one fisheye frame (LP_NUM_THREADS=0, this run) / the pinhole at llvmpipe's default threads (child run)"),
+        ]
     if not quick:
         # Shadows + reflections + 4x MSAA: the "quality" preset, for the docstring of rc_testbed.gl.
+        model, data, _ = bench_scene()
+        lens = FisheyeLens(size=160, fov_deg=185.0)
         q_pin = pinhole_fps(model, data, MOUNTS[0], 160, "quality", seconds / 3)
         q_one = fisheye_fps(model, data, MOUNTS[:1], lens, "quality", seconds / 3)
         figures += [

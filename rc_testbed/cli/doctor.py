@@ -23,6 +23,8 @@ def _main(args) -> int:
     print(f"GL renderer        : {info.renderer} ({info.vendor}, OpenGL {info.version})")
     print(f"hardware           : {'software (CPU rasteriser: slow)' if info.software else 'GPU'}")
     print(f"mujoco version     : {info.mujoco_version}")
+    if info.software:
+        print(f"LP_NUM_THREADS     : {gl.describe_llvmpipe_threads(info.llvmpipe_threads)}")
 
     from rc_testbed.bench import fisheye as fb
     from rc_testbed.fisheye import FisheyeLens
