@@ -106,17 +106,6 @@ def test_tables_sample_inside_the_faces_rendered_region(model):
     assert x.max() <= w - 1 and y.max() <= h - 1
 
 
-@pytest.mark.parametrize("fov_deg", [185.0, 200.0])
-def test_atlas_has_no_empty_pixels(fov_deg):
-    # Every face is as tall as the row, so readback and sky painting touch only drawn pixels.
-    lens = FisheyeLens(fov_deg=fov_deg)
-    faces = cube.make_faces(lens, cube.default_face_px(lens))
-    assert len({f.height_px for f in faces}) == 1
-    vps, w, h = cube.layout(faces, 2)
-    assert (np.linalg.norm(cube.atlas_directions(vps, w, h), axis=-1) > 0).all()
-    assert w * h == 2 * sum(f.width_px * f.height_px for f in faces)
-
-
 def test_tables_agree_with_face_projection():
     # A ray straight along each face axis lands at the centre of that face's full square.
     lens = FisheyeLens()

@@ -8,7 +8,7 @@ halves its cost. Every face is rendered with `pad_px` extra pixels on its border
 so bilinear sampling at a face edge never reads a neighbouring face's pixels.
 
 All faces of all mounts share one atlas (one offscreen buffer, one readback): one
-row per mount, faces side by side, every face as tall as the row. Atlas coordinates here are OpenGL's: x right,
+row per mount, faces side by side. Atlas coordinates here are OpenGL's: x right,
 y *up* from the bottom row, which is the row order `mjr_readPixels` returns, so the
 tables index the buffer exactly as read, with no flip.
 
@@ -58,11 +58,8 @@ _FACES = (
     ("front", (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), None, 0),
     ("right", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", -1),
     ("left", (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", +1),
-    # The up and down faces are turned a quarter about their axes (image up = the
-    # mount's +x), so that they too are trimmed along their width: all faces then
-    # share one height and the atlas row has no empty pixels to read back or paint.
-    ("up", (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), "a", +1),
-    ("down", (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), "a", -1),
+    ("up", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), "b", -1),
+    ("down", (0.0, -1.0, 0.0), (0.0, 0.0, -1.0), "b", +1),
 )
 
 
