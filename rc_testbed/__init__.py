@@ -15,8 +15,8 @@ if _os.environ["MUJOCO_GL"] == "egl":
 # Mesa's llvmpipe (the software rasteriser CPU-only machines get) starts one raster
 # thread per core; for this project's small frames handing each frame to them costs
 # more than they give, and they compete with physics and torch. Measured on 2 cores
-# (README, "Figures"): fisheye 160 px +25 % frames/s, pixel task steps +20-60 %, closed
-# loop +10-30 %; a 640x480 pinhole frame -25 %. GPU drivers ignore the variable.
+# (README, "Measured figures"): fisheye 160 px +30-50 % frames/s, pixel task steps
+# +20-30 %, closed loop +5-10 %; a 640x480 pinhole frame -25 %. GPU drivers ignore it.
 # Export LP_NUM_THREADS before starting Python to choose otherwise.
 _os.environ.setdefault("LP_NUM_THREADS", "0")
 

@@ -141,7 +141,9 @@ def measure_core_with_llvmpipe_threads(seconds: float) -> dict:
     """
     env = {**os.environ, "LP_NUM_THREADS": str(os.cpu_count() or 1)}
     code = "import json, sys; from rc_testbed.bench.fisheye import measure_core; print(json.dumps(measure_core(float(sys.argv[1]))))"
-    out = subprocess.run([sys.executable, "-c", code, str(seconds)], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code, str(seconds)], env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"the threaded-llvmpipe baseline (child process) failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -1,0 +1,22 @@
+"""`rc-testbed bench`: the fisheye area runs and prints its figures (a smoke test, not a timing)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
+    out = subprocess.run([sys.executable, "-m", "rc_testbed", "bench", "--only", "fisheye", "--quick", "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    figures = json.loads(out.stdout)
+    by_name = {f["name"]: f["value"] for f in figures["figures"]}
+    for name in ("fisheye.pinhole_fps", "fisheye.one_mount_fps", "fisheye.two_mounts_fps", "fisheye.cost_ratio"):
+        assert by_name[name] > 0, name
+    assert by_name["fisheye.cost_ratio"] == pytest.approx(by_name["fisheye.pinhole_fps"] / by_name["fisheye.one_mount_fps"])
+    if "LP_NUM_THREADS=0" in out.stdout:  # llvmpipe: the child run with its own threads is there too
+        assert by_name["fisheye.threaded.one_mount_fps"] > 0
