@@ -99,7 +99,7 @@ def _child(code: str, **env_changes) -> str:
     import os
 
     env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
-    env.update({k: v for k, v in env_changes.items() if v is not None})
+    env.update(env_changes)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     return out.stdout.strip()

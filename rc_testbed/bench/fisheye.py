@@ -30,6 +30,9 @@ from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
 from rc_testbed.fisheye.demo_scene import MOUNTS, build_demo_scene
 
 
+BENCH_LENS = FisheyeLens(size=160, fov_deg=185.0)  # the paper's sensor; every figure here uses it
+
+
 def bench_scene() -> tuple[mujoco.MjModel, mujoco.MjData, str]:
     """(model, data, label): the project's scene if available, else the demo scene."""
     try:
@@ -108,10 +111,8 @@ def interleaved_fps(renders: dict, seconds: float, rounds: int = 7) -> dict:
     return {name: float(np.median(r)) for name, r in rates.items()}
 
 
-def measure_core(seconds: float) -> dict:
+def measure_core(model, data, seconds: float, lens: FisheyeLens = BENCH_LENS) -> dict:
     """Interleaved frames/s of the pinhole, one mount (table sky and MuJoCo's sky) and both mounts."""
-    model, data, label = bench_scene()
-    lens = FisheyeLens(size=160, fov_deg=185.0)
     pin_frame, pin_close = pinhole_frame(model, data, MOUNTS[0], 160, "fast")
     with (
         FisheyeRenderer(model, MOUNTS[:1], lens=lens, quality="fast") as one_cam,
@@ -130,17 +131,18 @@ def measure_core(seconds: float) -> dict:
             )
         finally:
             pin_close()
-        return {**fps, "sky_mode": one_cam.sky_mode, "label": label}
+        return {**fps, "sky_mode": one_cam.sky_mode}
 
 
-def measure_core_with_llvmpipe_threads(seconds: float) -> dict:
-    """measure_core in a child process where llvmpipe keeps its own default, one raster thread per core.
+def measure_core_with_llvmpipe_threads(seconds: float, threads: int) -> dict:
+    """measure_core on the same scene in a child process with LP_NUM_THREADS=`threads`.
 
     LP_NUM_THREADS is read once per process, when GL starts, so the comparison
     with rc_testbed's default (0, set on import) needs a second process.
     """
-    env = {**os.environ, "LP_NUM_THREADS": str(os.cpu_count() or 1)}
-    code = "import json, sys; from rc_testbed.bench.fisheye import measure_core; print(json.dumps(measure_core(float(sys.argv[1]))))"
+    env = {**os.environ, "LP_NUM_THREADS": str(threads)}
+    code = ("import json, sys; from rc_testbed.bench.fisheye import bench_scene, measure_core; "
+            "model, data, _ = bench_scene(); print(json.dumps(measure_core(model, data, float(sys.argv[1]))))")
     out = subprocess.run([sys.executable, "-c", code, str(seconds)], env=env, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"the threaded-llvmpipe baseline (child process) failed:\n{out.stderr[-2000:]}")
@@ -149,9 +151,10 @@ def measure_core_with_llvmpipe_threads(seconds: float) -> dict:
 
 def run(quick: bool = False) -> list[Figure]:
     seconds = 0.5 if quick else 3.0
-    fps = measure_core(seconds)
+    model, data, label = bench_scene()
+    fps = measure_core(model, data, seconds)
     info = gl.backend_info()
-    note = f"{fps['label']}, 160x160, {info.summary()}"
+    note = f"{label}, 160x160, {info.summary()}"
     pin, one, two = fps["pin"], fps["one"], fps["two"]
     rounds = "medians of 7 interleaved rounds"
     figures = [
@@ -162,10 +165,10 @@ def run(quick: bool = False) -> list[Figure]:
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
         Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
     ]
-    if info.software and os.environ.get("LP_NUM_THREADS", "").strip() == "0":
-        # The baseline of rc_testbed's LP_NUM_THREADS=0: llvmpipe's own threaded default.
-        threaded = measure_core_with_llvmpipe_threads(seconds)
-        cores = os.cpu_count()
+    if info.software and info.llvmpipe_threads.strip() == "0":
+        # The baseline of rc_testbed's LP_NUM_THREADS=0: llvmpipe's own default, a raster thread per core.
+        cores = os.cpu_count() or 1
+        threaded = measure_core_with_llvmpipe_threads(seconds, cores)
         figures += [
             Figure("fisheye.threaded.pinhole_fps", threaded["pin"], "frames/s",
                    f"the same in a child process with LP_NUM_THREADS={cores} (llvmpipe's default), measured after"),
@@ -177,10 +180,8 @@ def run(quick: bool = False) -> list[Figure]:
         ]
     if not quick:
         # Shadows + reflections + 4x MSAA: the "quality" preset, for the docstring of rc_testbed.gl.
-        model, data, _ = bench_scene()
-        lens = FisheyeLens(size=160, fov_deg=185.0)
         q_pin = pinhole_fps(model, data, MOUNTS[0], 160, "quality", seconds / 3)
-        q_one = fisheye_fps(model, data, MOUNTS[:1], lens, "quality", seconds / 3)
+        q_one = fisheye_fps(model, data, MOUNTS[:1], BENCH_LENS, "quality", seconds / 3)
         figures += [
             Figure("fisheye.pinhole_fps_quality", q_pin, "frames/s", "shadows, reflections, 4x MSAA"),
             Figure("fisheye.one_mount_fps_quality", q_one, "frames/s", "shadows, reflections, 4x MSAA (no culling)"),

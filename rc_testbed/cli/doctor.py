@@ -27,12 +27,10 @@ def _main(args) -> int:
         print(f"LP_NUM_THREADS     : {gl.describe_llvmpipe_threads(info.llvmpipe_threads)}")
 
     from rc_testbed.bench import fisheye as fb
-    from rc_testbed.fisheye import FisheyeLens
 
     try:
         model, data, label = fb.bench_scene()
-        lens = FisheyeLens(size=160, fov_deg=185.0)
-        fish = fb.fisheye_fps(model, data, fb.MOUNTS[:1], lens, "fast", args.seconds)
+        fish = fb.fisheye_fps(model, data, fb.MOUNTS[:1], fb.BENCH_LENS, "fast", args.seconds)
         pin = fb.pinhole_fps(model, data, fb.MOUNTS[0], 160, "fast", args.seconds)
     except Exception as err:  # report any rendering failure as a failed check
         print(f"rendering failed: {type(err).__name__}: {err}", file=sys.stderr)
