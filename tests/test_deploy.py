@@ -30,22 +30,6 @@ def test_loop_runs_at_exactly_25_hz_of_sim_time():
     assert timing_summary([trace])["control_rate_sim_hz"] == pytest.approx(25.0)
 
 
-@pytest.mark.parametrize("latency_s", [0.0, 0.03, 0.1])
-def test_actuation_latency_delays_commands_by_the_set_amount(latency_s):
-    env = suite.load("track", "lane_keep", task_kwargs={"random": 0, "actuation_latency_s": latency_s})
-    env.reset()
-    physics = env.physics
-    steer_actuator = physics.fleet.handles[0].actuator_ids[0]
-    t0 = physics.data.time
-    env.task.before_step(np.array([1.0, 0.0]), physics)
-    applied_at = None
-    for _ in range(100):  # step one 2 ms physics step at a time
-        physics.step(1)
-        if applied_at is None and physics.data.ctrl[steer_actuator] > 0:
-            applied_at = physics.data.time - physics.model.opt.timestep  # it acted during this step
-    assert applied_at - t0 == pytest.approx(latency_s, abs=physics.model.opt.timestep + 1e-9)
-
-
 def test_metric_functions_against_hand_counts():
     track = TrackConfig()
     edge = track.half_width_m - 0.15

@@ -6,9 +6,11 @@
   axle height; +x forward, +y left, +z up. The drive train is four velocity
   actuators with a torque limit, which is a brushed DC motor model: torque =
   kv * (omega_cmd - omega), clipped to the stall torque (back-EMF braking when
-  the command is below the wheel speed). Steering is two position servos; the
-  Python command mapping (rc_testbed/world/commands.py) sets the inner and outer
-  wheel angles by the Ackermann relation.
+  the command is below the wheel speed). Steering is two integrated-velocity
+  position servos (act = angle set-point); the Python command mapping
+  (rc_testbed/world/commands.py) sets the inner and outer wheel angles by the
+  Ackermann relation, and the vehicle interface (rc_testbed/world/interface.py)
+  slews the set-points at the servo's rated speed.
 -->
 <mujoco model="rc_car">
   <compiler angle="radian" autolimits="true"/>
@@ -35,7 +37,9 @@
       </default>
       <default class="steer">
         <joint type="hinge" axis="0 0 1" range="-0.45 0.45" damping="0.01" armature="0.005"/>
-        <position kp="20" dampratio="1" ctrlrange="-0.45 0.45"/>
+        <!-- An integrated-velocity servo: act is the angle set-point, ctrl its rate, so the
+             vehicle interface (rc_testbed/world/interface.py) slews it without per-step Python. -->
+        <intvelocity kp="20" dampratio="1" actrange="-0.45 0.45" ctrlrange="-100 100"/>
       </default>
       <default class="drive">
         <!-- kv = stall torque / no-load wheel speed; forcerange = stall torque per wheel. -->
@@ -111,8 +115,8 @@
   </contact>
 
   <actuator>
-    <position name="steer_left" joint="front_left_steer" class="steer"/>
-    <position name="steer_right" joint="front_right_steer" class="steer"/>
+    <intvelocity name="steer_left" joint="front_left_steer" class="steer"/>
+    <intvelocity name="steer_right" joint="front_right_steer" class="steer"/>
     <velocity name="drive_front_left" joint="front_left_spin" class="drive"/>
     <velocity name="drive_front_right" joint="front_right_spin" class="drive"/>
     <velocity name="drive_rear_left" joint="rear_left_spin" class="drive"/>

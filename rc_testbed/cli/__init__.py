@@ -48,10 +48,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     from rc_testbed.data.schema import DatasetError
+    from rc_testbed.errors import RCTestbedError
     from rc_testbed.gl import GLUnavailableError
     from rc_testbed.world.commands import CommandError
 
-    errors = [FileNotFoundError, DatasetError, GLUnavailableError, CommandError]
+    errors = [RCTestbedError, FileNotFoundError, DatasetError, GLUnavailableError, CommandError]
     if "torch" in sys.modules:  # only a command that loaded torch can meet a bad checkpoint
         from rc_testbed.policy.checkpoint import CheckpointMismatch
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli.options import add_interface_options, check_task_kwargs, latency_s, parse_task_kwargs
+
 
 def register(subparsers) -> None:
     from rc_testbed.collect.plan import PLANS
@@ -14,7 +16,10 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (one per core)")
     p.add_argument("--plan", default="paper", choices=sorted(PLANS), help="session plan (composition)")
     p.add_argument("--image-size", type=int, default=160)
-    p.add_argument("--randomize", action="store_true", help="domain randomisation of physics and appearance")
+    p.add_argument("--no-randomize", action="store_true",
+                   help="no domain randomisation (on by default: light, floor, camera mount, grip, mass, actuators; "
+                        "one group: --task-kwargs '{\"randomization\": \"camera\"}')")
+    add_interface_options(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
 
@@ -24,14 +29,23 @@ def _main(args) -> int:
     from rc_testbed.collect.runner import collect, composition
     from rc_testbed.data import format_summary, open_dataset, summarize
 
+    from rc_testbed.collect.plan import get_plan
+
+    task_kwargs = parse_task_kwargs(args.task_kwargs)
+    latency_s(args.latency_ms)
     config = CollectConfig(
         plan=args.plan,
         episodes=args.episodes,
         episode_seconds=args.episode_seconds,
         seed=args.seed,
         image_size=args.image_size,
-        randomization=args.randomize,
+        randomization=not args.no_randomize,
+        interface=args.profile,
+        latency_ms=args.latency_ms,
+        task_kwargs=task_kwargs,
     )
+    check_task_kwargs("track", sorted({item.task for item in get_plan(args.plan)}),
+                      {**task_kwargs, **config.interface_kwargs()})
     stats = collect(args.out, config, workers=args.workers, progress=not args.no_progress)
     if stats["episodes_recorded"]:
         rate = stats["frames_recorded"] / stats["wall_s"]

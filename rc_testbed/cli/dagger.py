@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
+
 
 def register(subparsers) -> None:
     from rc_testbed.collect.plan import PLANS
@@ -18,14 +20,18 @@ def register(subparsers) -> None:
     p.add_argument("--episode-seconds", type=float, default=12.0)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_main)
+    add_interface_options(p)
+    # Unlike collect and evaluate, the default is the dataset's own interface.
+    p.set_defaults(func=_main, profile=None)
 
 
 def _main(args) -> int:
     from rc_testbed.collect.dagger import DaggerConfig, dagger_round
 
+    latency_s(args.latency_ms)
     config = DaggerConfig(learner=args.policy, round=args.round, episodes=args.episodes, beta=args.beta,
-                          plan=args.plan, episode_seconds=args.episode_seconds)
+                          plan=args.plan, episode_seconds=args.episode_seconds, interface=args.profile,
+                          latency_ms=args.latency_ms, task_kwargs=parse_task_kwargs(args.task_kwargs))
     stats = dagger_round(args.data, config, workers=args.workers, progress=not args.no_progress)
     print(f"DAgger round {config.round}: recorded {stats['episodes_recorded']} episodes "
           f"({stats['frames_recorded']} frames) in {stats['wall_s']:.0f} s, skipped {stats['episodes_skipped']} "

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
+from rc_testbed.errors import RCTestbedError
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("evaluate", help="run a policy closed loop at 25 Hz on held-out seeds; Table II scores")
     p.add_argument("--policy", required=True, help="'expert' or a checkpoint (or a run folder) from rc-testbed train")
+    p.add_argument("--protocol", default="single", choices=["single", "robustness"],
+                   help="single: one task under one condition; robustness: the standard matrix (the paper's two "
+                        "cases and a lap, ideal and paper interface, delays 0-100 ms, each randomisation group, "
+                        "a moving car), the expert beside the policy in every cell")
+    p.add_argument("--quick", action="store_true", help="robustness protocol: the short matrix (19 cells)")
+    p.add_argument("--no-expert", action="store_true", help="robustness protocol: do not score the expert")
     p.add_argument("--task", default="overtake_straight", help="a track task (see rc-testbed tasks)")
-    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--trials", type=int, default=None, help="trials per task (default 20; robustness --quick: 10)")
     p.add_argument("--out", required=True, help="folder for results.json, table.md, trajectories.png, video")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed set (trial seeds 1e6 + 1000 seed + k)")
-    p.add_argument("--latency-ms", type=float, default=0.0, help="modelled actuation latency")
+    add_interface_options(p)
     p.add_argument("--trial-seconds", type=float, default=12.0)
     p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock, as on the car")
     p.add_argument("--no-video", action="store_true")
@@ -22,22 +31,36 @@ def register(subparsers) -> None:
 
 def _main(args) -> int:
     from rc_testbed import suite
-    from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
 
     valid = [t for d, t in suite.ALL_TASKS if d == "track"]
     if args.task not in valid:
-        raise SystemExit(f"rc-testbed evaluate: unknown task {args.task!r}; track tasks are {valid}")
+        raise RCTestbedError(f"unknown task {args.task!r}; track tasks are {valid}")
+    if args.trials is not None and not 1 <= args.trials <= 1000:
+        raise RCTestbedError(f"--trials must be in [1, 1000], got {args.trials}")
+    if args.workers < 1:
+        raise RCTestbedError(f"--workers must be >= 1, got {args.workers}")
+    if not args.trial_seconds > 0:
+        raise RCTestbedError(f"--trial-seconds must be > 0, got {args.trial_seconds}")
     device = args.device
     if device == "auto":
         import torch
 
         device = "cuda" if torch.cuda.is_available() else "cpu"
+    if args.protocol == "robustness":
+        return _robustness(args, device)
+    from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
+
+    task_kwargs = parse_task_kwargs(args.task_kwargs)
+    delay_s = latency_s(args.latency_ms)
+    suite.make_config("track", args.task, {**task_kwargs, "interface": args.profile, "latency_s": delay_s})
     config = EvalConfig(
         task=args.task,
-        trials=args.trials,
+        trials=args.trials or 20,
         seed=args.seed,
         trial_seconds=args.trial_seconds,
-        actuation_latency_s=args.latency_ms / 1000.0,
+        interface=args.profile,
+        latency_ms=args.latency_ms,
+        task_kwargs=task_kwargs,
         realtime=args.realtime,
         video_trial=None if args.no_video else 0,
         device=device,
@@ -50,4 +73,21 @@ def _main(args) -> int:
           f"(real-time factor {timing['real_time_factor']:.2f}); policy latency p50 "
           f"{timing['policy_latency_ms']['p50']:.1f} ms, p99 {timing['policy_latency_ms']['p99']:.1f} ms")
     print(f"wrote {args.out}/results.json, table.md, trajectories.png")
+    return 0
+
+
+def _robustness(args, device: str) -> int:
+    from rc_testbed.deploy.robustness import RobustnessConfig, run_robustness
+
+    if args.task_kwargs or args.latency_ms is not None:
+        raise RCTestbedError("--task-kwargs and --latency-ms set one condition; the robustness protocol runs its "
+                             "own matrix (drop them, or use --protocol single)")
+    config = RobustnessConfig(trials=args.trials or (10 if args.quick else 20), seed=args.seed, quick=args.quick,
+                              workers=args.workers, device=device, include_expert=not args.no_expert,
+                              trial_seconds=args.trial_seconds)
+    try:
+        report = run_robustness(args.policy, config, args.out, progress=not args.no_progress)
+    except ValueError as err:  # a folder made with other settings: the message names the keys
+        raise RCTestbedError(str(err)) from None
+    print(f"{len(report['rows'])} cells; wrote {args.out}/robustness.md, robustness.json, robustness.png")
     return 0

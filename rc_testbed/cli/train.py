@@ -19,6 +19,9 @@ def register(subparsers) -> None:
                    help="what the network sees: the preset's choice, the whole fisheye, or its forward crop")
     p.add_argument("--no-augment", action="store_true", help="no brightness/shift augmentation")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt")
+    p.add_argument("--label-lead-frames", type=int, default=0, metavar="K",
+                   help="delay-aware targets: a window learns the expert's label K frames after its last frame "
+                        "(1 frame = 40 ms, about the paper car's camera-to-wheel delay); default 0")
     p.add_argument("--init", metavar="CKPT", default=None,
                    help="start from this checkpoint's weights and network settings (fine-tuning, e.g. after `rc-testbed dagger`)")
     p.set_defaults(func=_main)
@@ -44,7 +47,8 @@ def _main(args) -> int:
         policy = dataclasses.replace(policy, crop=FULL_FRAME if args.view == "full" else FORWARD_CROP)
     config = TrainConfig(policy=policy, epochs=args.epochs, batch_size=args.batch_size,
                          augment=not args.no_augment, seed=args.seed,
-                         lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init)
+                         lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init,
+                         label_lead_frames=args.label_lead_frames)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
     print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_checkpoint", "val_episodes")}))
     return 0

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,11 @@ class DaggerConfig:
     # hold lane keeping too: a 12 s episode is ~3 s of overtake and ~9 s of laps.
     plan: str = "overtake"
     episode_seconds: float = 12.0
+    # None: drive under the dataset's own vehicle interface (collect's, the paper's car by
+    # default), so the learner meets the delay it will be deployed with.
+    interface: str | None = None
+    latency_ms: float | None = None
+    task_kwargs: dict = field(default_factory=dict)  # further suite keywords, applied last
 
     def __post_init__(self):
         if not 1 <= self.round <= MAX_ROUNDS:
@@ -97,7 +102,13 @@ def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectCon
     """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
     seed = episode_seed(collect_config.seed, index)
     rng = np.random.default_rng(seed)
-    episode_config = CollectConfig(**{**collect_config.to_dict(), "episode_seconds": config.episode_seconds})
+    overrides = {"episode_seconds": config.episode_seconds,
+                 "task_kwargs": {**collect_config.task_kwargs, **config.task_kwargs}}
+    if config.interface is not None:
+        overrides.update(interface=config.interface, latency_ms=config.latency_ms)
+    elif config.latency_ms is not None:
+        overrides.update(latency_ms=config.latency_ms)
+    episode_config = CollectConfig(**{**collect_config.to_dict(), **overrides})
     kwargs, spec = scenario(item, episode_config, rng)
     env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
     try:
@@ -146,7 +157,7 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
         raise DatasetError(f"{root} has no collected episodes to extend (run or resume `rc-testbed collect`)")
     rounds = {r["round"]: r for r in meta.get("dagger_rounds", [])}
     old = rounds.get(config.round)
-    if old is not None and {k: old[k] for k in config.to_dict()} != json.loads(json.dumps(config.to_dict())):
+    if old is not None and {k: old.get(k) for k in config.to_dict()} != json.loads(json.dumps(config.to_dict())):
         raise DatasetError(f"{root}: DAgger round {config.round} was recorded with other settings ({old}); "
                            f"resume it with those, or record round {max(rounds) + 1}")
     rounds[config.round] = {**config.to_dict(), "learner_epoch": load_checkpoint(config.learner).get("epoch")}

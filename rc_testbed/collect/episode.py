@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -27,13 +27,28 @@ class CollectConfig:
     seed: int = 0  # base seed; episode seeds are seed * 10000 + index
     image_size: int = 160  # fisheye side (px), the paper's 160 x 160
     render_quality: str = "fast"
-    randomization: bool = False  # domain randomisation of physics and appearance
+    # Domain randomisation (suite.randomization): true for every group, a group name or a
+    # list of groups, false for none. On by default: the real car never sees one appearance.
+    randomization: bool | str | tuple = True
+    interface: str = "paper"  # the cars' vehicle interface (world/interface.py), the expert's too
+    latency_ms: float | None = None  # None: the profile's own mean camera-to-wheel delay
+    task_kwargs: dict = field(default_factory=dict)  # further suite keywords for every episode, applied last
     slower_speed_ratio: tuple[float, float] = (0.5, 0.8)  # moving leader: fraction of the ego's speed
     reference_speed_mps: float = 5.0  # ego cruise speed the ratio refers to
     recovery_drive_time_s: tuple[float, float] = (0.3, 1.0)  # lane keeping between swerves (~24 % gated)
 
+    def __post_init__(self):
+        if isinstance(self.randomization, list):  # from JSON
+            object.__setattr__(self, "randomization", tuple(self.randomization))
+
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def interface_kwargs(self) -> dict:
+        kwargs = {"interface": self.interface}
+        if self.latency_ms is not None:
+            kwargs["latency_s"] = self.latency_ms / 1000.0
+        return kwargs
 
 
 def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) -> tuple[dict, dict]:
@@ -44,8 +59,10 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
         "image_size": config.image_size,
         "render_quality": config.render_quality,
         "time_limit_s": config.episode_seconds,
-        "randomization": config.randomization,
+        "randomization": list(config.randomization) if isinstance(config.randomization, tuple)
+        else config.randomization,
         "lane": lane,
+        **config.interface_kwargs(),
     }
     spec = {"lane": lane}
     if item.kind == "overtake":
@@ -60,7 +77,7 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
             kwargs.update(speed_ratio=0.0)
     else:
         kwargs.update(n_cars=1, start_speed_mps=3.0)
-    return kwargs, spec
+    return {**kwargs, **config.task_kwargs}, spec
 
 
 def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig, clean: bool = False) -> list:
@@ -120,6 +137,9 @@ def episode_attrs(env, seed: int, item: dict, config: CollectConfig, kwargs: dic
             "scene": {"n_cars": env.physics.n_cars, "track": env.physics.track.to_dict()},
         },
         "fisheye": env.task.lens_intrinsics or {},
+        # The camera-to-wheel chain and the perturbations this episode was recorded under.
+        "interface": env.task.interface_profile.to_dict(),
+        "randomization": env.task.randomization_draws,
         "end_status": env.task.status,
     }
 
@@ -132,12 +152,15 @@ def drive_episode(env, drivers) -> tuple[list[dict], dict]:
     while True:
         observations = timestep.observation if n > 1 else [timestep.observation]
         states = env.physics.car_states()
+        # The experts act on the cars as they will be when the command lands (delay compensation);
+        # the columns record the state of the frame.
+        seen = env.task.driver_states(env.physics, states)
         t = float(env.physics.data.time)
         actions = []
         for car, driver in enumerate(drivers):
             if hasattr(driver, "observe"):  # a learner driving from its camera (DAgger)
                 driver.observe(observations[car]["fisheye"])
-            out = driver.act(states[car], [s for s in states if s.index != car], t)
+            out = driver.act(seen[car], [s for s in seen if s.index != car], t)
             actions.append([out.steering, out.throttle])
             rows[car].append((observations[car]["fisheye"], out, states[car], float(env.task.progress_m[car]), t))
         qpos.append(env.physics.data.qpos.copy())

@@ -5,13 +5,19 @@ Trial k of an evaluation with `--seed s` runs the task with the episode seed
 (collect.plan.MAX_COLLECTION_SEED), so no trial repeats a training episode.
 An overtake trial lasts `trial_seconds` (default 12 s: the approach, the pass and
 several seconds of driving after it); a lane-keep trial is one full lap.
+
+Every car drives through the vehicle interface (world/interface.py): the paper's
+car by default (`interface="paper"`, about 38 ms from the frame to the wheels, a
+slew-limited servo, a hobby ESC); `latency_ms` sets its mean total delay and
+`interface="ideal"` removes every delay and actuator model. `task_kwargs` are
+further suite keywords (e.g. `{"randomization": "appearance"}`).
 """
 
 from __future__ import annotations
 
 import json
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +49,19 @@ class EvalConfig:
     trials: int = 20
     seed: int = 0
     trial_seconds: float = 12.0
-    actuation_latency_s: float = 0.0
+    interface: str = "paper"  # vehicle-interface profile (world/interface.py PROFILES)
+    latency_ms: float | None = None  # None: the profile's own mean camera-to-wheel delay
+    task_kwargs: dict = field(default_factory=dict)  # further suite keywords, applied last
     realtime: bool = False
     video_trial: int | None = 0  # which trial gets an MP4 (None: none)
     device: str = "cpu"
     workers: int = 1  # processes running trials at once (scores do not depend on it)
+
+    def __post_init__(self):
+        if self.trials < 1:
+            raise ValueError(f"trials must be >= 1, got {self.trials}")
+        if self.latency_ms is not None and not (np.isfinite(self.latency_ms) and self.latency_ms >= 0):
+            raise ValueError(f"latency_ms must be a finite number >= 0, got {self.latency_ms}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -61,12 +75,14 @@ def trial_seed(seed: int, trial: int) -> int:
 
 def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
     kind = suite.SCENARIOS[("track", config.task)]["kind"]
-    kwargs = {"pixels": needs_pixels, "actuation_latency_s": config.actuation_latency_s}
+    kwargs = {"pixels": needs_pixels, "interface": config.interface}
+    if config.latency_ms is not None:
+        kwargs["latency_s"] = config.latency_ms / 1000.0
     if kind == "overtake":
         kwargs.update(end_on_overtake=False, time_limit_s=config.trial_seconds)
     else:
         kwargs.update(laps=1, time_limit_s=max(config.trial_seconds, 30.0), start_speed_mps=3.0)
-    return kwargs
+    return {**kwargs, **config.task_kwargs}
 
 
 def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = True, policy=None) -> dict:

@@ -3,8 +3,8 @@
 The 25 Hz rate is the suite's control step, so it holds exactly in sim time;
 the wall-clock rate depends on the machine and is reported. With
 `realtime=True` the loop sleeps so sim time never runs ahead of wall time, as
-on the car; otherwise it runs as fast as it can. Actuation latency is a task
-option (`actuation_latency_s`): the command computed at t takes effect at t + L.
+on the car; otherwise it runs as fast as it can. The delay from the frame to the
+wheels is the task's vehicle interface (`interface`, `latency_s`; world/interface.py).
 """
 
 from __future__ import annotations

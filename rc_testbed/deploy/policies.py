@@ -54,7 +54,8 @@ class ExpertPolicy:
     def act(self, observation, physics) -> tuple[float, float]:
         if self._driver is None:
             self._driver = _expert_for(physics)
-        states = physics.car_states()
+        # As in collection: the expert acts on the cars one mean delay ahead (suite/base.py).
+        states = physics.predicted_states(physics.car_states(), physics.compensation_horizon_s)
         out = self._driver.act(states[0], states[1:], physics.data.time)
         return out.steering, out.throttle
 

@@ -152,6 +152,10 @@ class TrainConfig:
     init_from:     a checkpoint whose weights training starts from (fine-tuning, e.g.
                    on a dataset a DAgger round extended); its network must be
                    `policy` exactly. None: seeded random initialisation.
+    label_lead_frames: delay-aware targets: the window ending at frame i learns the
+                   expert's label of frame i + k (same segment, gated), the command
+                   for the state the camera-to-wheel delay will reach. The paper car's
+                   ~38 ms is about one 40 ms frame. 0: the label of frame i.
     """
 
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -167,6 +171,7 @@ class TrainConfig:
     min_history_frames: int = 1
     num_threads: int | None = 2
     init_from: str | None = None
+    label_lead_frames: int = 0
 
     def __post_init__(self):
         if isinstance(self.policy, dict):
@@ -183,6 +188,8 @@ class TrainConfig:
             raise ValueError(f"min_history_frames must be >= 1, got {self.min_history_frames}")
         if self.shift_px < 0:
             raise ValueError(f"shift_px must be >= 0, got {self.shift_px}")
+        if not 0 <= self.label_lead_frames <= 25:
+            raise ValueError(f"label_lead_frames must be in [0, 25] (one second), got {self.label_lead_frames}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)

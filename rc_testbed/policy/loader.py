@@ -31,9 +31,11 @@ class WindowLoader:
     """
 
     def __init__(self, ds, ends: np.ndarray, n_frames: int, frame_stride: int, batch_size: int,
-                 shuffle: bool = False, augment: bool = False, shift_px: int = 4, seed: int = 0):
+                 shuffle: bool = False, augment: bool = False, shift_px: int = 4, seed: int = 0,
+                 label_lead: int = 0):
         self.ds = ds
         self.ends = np.asarray(ends, dtype=np.int64)
+        self.label_lead = label_lead  # labels come from frame end + label_lead (delay-aware targets)
         self.n_frames, self.frame_stride = n_frames, frame_stride
         self.batch_size, self.shuffle, self.augment, self.shift_px, self.seed = batch_size, shuffle, augment, shift_px, seed
         if len(self.ends) == 0:
@@ -44,8 +46,9 @@ class WindowLoader:
         return -(-len(self.ends) // self.batch_size)
 
     def _check_gate(self, ends: np.ndarray) -> None:
-        if not self.ds.gate[ends].all():
-            bad = ends[~self.ds.gate[ends]]
+        labelled = ends + self.label_lead
+        if not self.ds.gate[labelled].all():
+            bad = labelled[~self.ds.gate[labelled]]
             raise GateViolation(f"{len(bad)} label frame(s) outside the record gate, first index {int(bad[0])}")
 
     def epoch(self, epoch: int = 0) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
@@ -59,7 +62,8 @@ class WindowLoader:
                 pixels = torch.from_numpy(augment_stack(stack, rng, self.shift_px))
             else:
                 pixels = torch.from_numpy(stack).float()
-            labels = torch.from_numpy(np.ascontiguousarray(self.ds.labels[ends], dtype=np.float32))  # (B, 2)
+            labelled = ends + self.label_lead
+            labels = torch.from_numpy(np.ascontiguousarray(self.ds.labels[labelled], dtype=np.float32))  # (B, 2)
             yield pixels, labels
 
     __iter__ = epoch

@@ -107,6 +107,18 @@ def predict(model, loader: WindowLoader, device: torch.device) -> tuple[np.ndarr
     return torch.cat(preds).numpy(), torch.cat(labels).numpy()
 
 
+def labelled_window_ends(ds, need: int, lead: int, episodes) -> np.ndarray:
+    """Ends of windows of `need` frames whose label frame (end + lead) is gated and in the same segment."""
+    if lead == 0:
+        return ds.windows(need, 1, gated_only=True, episodes=episodes)
+    ends = ds.windows(need, 1, gated_only=False, episodes=episodes)
+    target = ends + lead
+    inside = target < ds.num_frames
+    ends, target = ends[inside], target[inside]
+    keep = (ds.segment_start[target] == ds.segment_start[ends]) & ds.gate[target]
+    return ends[keep]
+
+
 def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
           resume: bool = False, verbose: bool = True, on_epoch_end=None) -> dict:
     """Train one policy; returns the metrics written to out_dir/metrics.json.
@@ -130,14 +142,15 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed)
     # A window of `span` consecutive frames inside one segment holds the strided stack too.
     need = max(pcfg.span, config.min_history_frames)
-    ends = {name: ds.windows(need, 1, gated_only=True, episodes=eps)
-            for name, eps in (("train", train_eps), ("val", val_eps))}
+    lead = config.label_lead_frames
+    ends = {name: labelled_window_ends(ds, need, lead, eps) for name, eps in (("train", train_eps), ("val", val_eps))}
     for name, idx in ends.items():
-        if not ds.gate[idx].all():
+        if not ds.gate[idx + lead].all():
             raise GateViolation(f"dataset returned ungated {name} windows")
     train_loader = WindowLoader(ds, ends["train"], pcfg.n_frames, pcfg.frame_stride, config.batch_size,
-                                shuffle=True, augment=config.augment, shift_px=config.shift_px, seed=config.seed)
-    val_loader = WindowLoader(ds, ends["val"], pcfg.n_frames, pcfg.frame_stride, 256)
+                                shuffle=True, augment=config.augment, shift_px=config.shift_px, seed=config.seed,
+                                label_lead=lead)
+    val_loader = WindowLoader(ds, ends["val"], pcfg.n_frames, pcfg.frame_stride, 256, label_lead=lead)
 
     torch.manual_seed(config.seed)
     model = build(pcfg).to(dev)

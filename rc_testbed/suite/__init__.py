@@ -10,9 +10,13 @@ defaults; `random` seeds the episode sequence as in dm_control.
 
 Task keywords are the fields of the kind's config dataclass (for example
 `OvertakeConfig`), plus the fields of `CommonConfig` (agents, pixels,
-image_size, fov_deg, render_quality, time_limit_s, reward, randomization) given
-flat. `track` may be a dict of `TrackConfig` fields; `randomization=True`
-turns on domain randomisation with default ranges (or pass a dict of ranges).
+image_size, fov_deg, render_quality, time_limit_s, reward, randomization,
+interface, latency_s) given flat. `track` may be a dict of `TrackConfig` fields;
+`randomization=True` turns on domain randomisation with default ranges, a group
+name or a list of groups turns on those groups (`suite.randomization.GROUPS`), a
+dict sets ranges. `interface` names the vehicle-interface profile of every car
+("paper", the default, or "ideal"; see world/interface.py) and `latency_s` sets its
+mean camera-to-wheel delay.
 """
 
 from __future__ import annotations
@@ -23,10 +27,11 @@ from collections import OrderedDict
 
 import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
 from rc_testbed import paths
+from rc_testbed.errors import TaskConfigError
 from rc_testbed.suite import arena, track_tasks
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCEnvironment
 from rc_testbed.suite.physics import RCPhysics
-from rc_testbed.suite.randomization import RandomizationConfig
+from rc_testbed.suite.randomization import GROUPS, RandomizationConfig
 from rc_testbed.suite.rewards import RewardConfig
 from rc_testbed.world.scene import SceneConfig, build_model
 from rc_testbed.world.track import TrackConfig
@@ -102,7 +107,7 @@ def build_config(config_cls, kwargs: dict, where: str):
     own_fields = {f.name for f in dataclasses.fields(config_cls)} - {"common"}
     unknown = sorted(set(kwargs) - common_fields - own_fields)
     if unknown:
-        raise TypeError(f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}")
+        raise TaskConfigError(f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}")
     default_common = next(f for f in dataclasses.fields(config_cls) if f.name == "common").default_factory()
     common_kwargs = {k: kwargs.pop(k) for k in list(kwargs) if k in common_fields}
     if "randomization" in common_kwargs:
@@ -111,7 +116,11 @@ def build_config(config_cls, kwargs: dict, where: str):
         common_kwargs["reward"] = RewardConfig(**common_kwargs["reward"])
     if isinstance(kwargs.get("track"), dict):
         kwargs["track"] = TrackConfig(**kwargs["track"])
-    return config_cls(**kwargs, common=dataclasses.replace(default_common, **common_kwargs))
+    try:
+        return config_cls(**kwargs, common=dataclasses.replace(default_common, **common_kwargs))
+    except (TypeError, ValueError) as err:
+        # A wrong value (a bad lane, profile or range): one line naming the task.
+        raise TaskConfigError(f"{where}: {err}") from err
 
 
 def _randomization(value):
@@ -119,11 +128,18 @@ def _randomization(value):
         return None
     if value is True:
         return RandomizationConfig()
+    if isinstance(value, (str, list, tuple)):
+        return RandomizationConfig.for_groups(value)
     if isinstance(value, dict):
-        return RandomizationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+        known = {f.name for f in dataclasses.fields(RandomizationConfig)}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise TaskConfigError(f"unknown randomization range(s) {unknown}; valid: {sorted(known)}")
+        return RandomizationConfig(**value)
     if isinstance(value, RandomizationConfig):
         return value
-    raise TypeError(f"randomization must be a bool, a dict of ranges or a RandomizationConfig, got {value!r}")
+    raise TaskConfigError(f"randomization must be true/false, a group name {list(GROUPS)}, a list of groups, a dict of "
+                    f"ranges or a RandomizationConfig, got {value!r}")
 
 
 def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):

@@ -19,9 +19,7 @@ Observations (`OrderedDict`)
   | speed          | (1,)   | m/s            | along the heading, negative when reversing                |
   | pose           | (3,)   | m, rad         | x, y, yaw in the world frame (arena centred on the origin) |
   | progress       | (1,)   | m              | distance driven forward since the start (signed odometer: reversing subtracts) |
-  | lateral_offset | (1,)   | m              | always 0 (the arena has no lanes)                         |
-  | heading_error  | (1,)   | rad            | always 0 (the arena has no lanes)                         |
-  | others         | (1, 4) | m, m, m/s, rad | car1 in the ego frame: ahead, left, its speed, relative yaw (only with `other_car`) |
+  | others_ego_frame | (1, 4) | m, m, m/s, rad | car1 in the ego frame: ahead, left, its speed, relative yaw (only with `other_car`) |
   | rangefinder    | (3,)   | m              | left, centre, right ray lengths in [0, rangefinder_max_m]; a miss reads the max |
   | fisheye        | (160,160,3) | uint8     | only with `pixels=True`                                   |
 
@@ -43,7 +41,13 @@ Rangefinder rays are horizontal 8.5 cm above the floor; a ray that reaches the
 floor (the car pitching under braking) counts as a miss, so the sensors see
 walls, obstacles and cars only, like the report's 2D "arms".
 
+Commands reach both cars through the vehicle interface (`interface`, `latency_s`),
+as in every task.
+
 Version history
+  v1 (0.2.0): commands pass through the vehicle interface (default: the paper's car);
+              `lateral_offset` and `heading_error` (always 0 here) removed; `others`
+              renamed `others_ego_frame` (it is ego-frame x, y, not the track frame).
   v0 (0.1.0): first release.
 """
 
@@ -352,7 +356,7 @@ class ObstacleAvoid(RCTask):
         self._write_obstacles(physics)
         self._last_xy = self._anchor_xy = np.array([x, y])
         self._anchor_t = 0.0
-        self.crash_count, self.in_contact, self.odometer_m = 0, False, 0.0
+        self.crash_count, self.in_contact, self.odometer_m, self._onset = 0, False, 0.0, False
 
     def scripted_drivers(self, physics: RCPhysics) -> dict:
         if not self.config.other_car:
@@ -364,57 +368,60 @@ class ObstacleAvoid(RCTask):
         if len(self.radii):
             physics.data.mocap_pos[self._ids["mocap"], :2] = self.obstacle_pos
 
-    # ----- stepping ----------------------------------------------------------------
-    def before_step(self, action, physics: RCPhysics) -> None:
-        # The base class's version reads track-frame states (a projection onto the
-        # circuit per car, ~1 ms each); the arena needs world-frame states only.
-        act = np.asarray(action, dtype=float)
-        if act.shape != (2,):
-            raise ValueError(f"car0: action must have shape (2,) = [steering, throttle], got shape {act.shape}")
-        self.applied_commands[0] = physics.apply_command(0, act[0], act[1])
-        for index, driver in self._drivers.items():
-            out = driver.act(arena_state(physics, index), [], physics.data.time)
-            self.applied_commands[index] = physics.apply_command(index, out.steering, out.throttle)
+    # ----- stepping hooks ----------------------------------------------------------
+    def car_states(self, physics: RCPhysics) -> list[CarState]:
+        # World-frame states: the projection onto a circuit (~1 ms a car) means nothing here.
+        return [arena_state(physics, i) for i in range(self.n_cars)]
+
+    def driver_states(self, physics: RCPhysics, states: list[CarState]) -> list[CarState]:
+        # car1 wanders at random: nothing to compensate, and no track to project onto.
+        return states
+
+    def before_physics(self, physics: RCPhysics) -> None:
         # Kinematic obstacles: jump to where they will be at the end of this control step.
         self.obstacle_pos, self.obstacle_vel = advance_obstacles(
             self.obstacle_pos, self.obstacle_vel, self.radii, self.config.half_m, CONTROL_TIMESTEP_S
         )
         self._write_obstacles(physics)
 
-    def after_step(self, physics: RCPhysics) -> None:
-        c = self.config
-        ego = arena_state(physics, 0)
+    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> np.ndarray:
+        """The ego's forward displacement this step (m, signed: reversing subtracts); 0 for car1."""
+        ego = states[0]
         xy = np.array([ego.x_m, ego.y_m])
         step = xy - self._last_xy
-        forward = float(step @ [np.cos(ego.yaw_rad), np.sin(ego.yaw_rad)])
         self._last_xy = xy
-        self.progress_m[0] += forward
         self.odometer_m += float(np.hypot(*step))
-        self.top_speed_mps[0] = max(self.top_speed_mps[0], ego.speed_mps)
+        delta = np.zeros(self.n_cars)
+        delta[0] = float(step @ [np.cos(ego.yaw_rad), np.sin(ego.yaw_rad)])
+        return delta
 
-        touching = any(0 in pair for pair in physics.contacts())
-        onset = touching and not self.in_contact
+    def after_physics(self, physics: RCPhysics, states: list[CarState], contacts) -> None:
+        touching = any(0 in pair for pair in contacts)
+        self._onset = touching and not self.in_contact
         self.in_contact = touching
-        self.crash_count += int(onset)
+        self.crash_count += int(self._onset)
+        xy = np.array([states[0].x_m, states[0].y_m])
+        if np.hypot(*(xy - self._anchor_xy)) > self.config.immobilized_radius_m:
+            self._anchor_xy, self._anchor_t = xy, physics.data.time
 
-        t = physics.data.time
-        if np.hypot(*(xy - self._anchor_xy)) > c.immobilized_radius_m:
-            self._anchor_xy, self._anchor_t = xy, t
-        status = None
-        if touching and c.end_on_crash:
-            status = "crashed"
-        elif t - self._anchor_t >= c.immobilized_after_s - 0.5 * CONTROL_TIMESTEP_S:
-            status = "immobilized"
-        elif t >= self.common.time_limit_s - 0.5 * CONTROL_TIMESTEP_S:
-            status = "time_up"
-        self.status = status or "running"
-        self.reward_terms = [
-            {
-                "distance": c.distance_per_m * forward,
-                "survival": 0.0 if touching else c.survival_bonus,
-                "crash": -c.crash_penalty if onset else 0.0,
-            }
-        ]
+    def check_failure(self, physics: RCPhysics, states: list[CarState]) -> str | None:
+        c = self.config
+        if self.in_contact and c.end_on_crash:
+            return "crashed"
+        if physics.data.time - self._anchor_t >= c.immobilized_after_s - 0.5 * CONTROL_TIMESTEP_S:
+            return "immobilized"
+        return None
+
+    def zero_reward_terms(self) -> dict[str, float]:
+        return {"distance": 0.0, "survival": 0.0, "crash": 0.0}
+
+    def domain_reward_terms(self, physics, states, agent, delta_m, contacts) -> dict[str, float]:
+        c = self.config
+        return {
+            "distance": c.distance_per_m * delta_m,
+            "survival": 0.0 if self.in_contact else c.survival_bonus,
+            "crash": -c.crash_penalty if self._onset else 0.0,
+        }
 
     # ----- observations ------------------------------------------------------------
     def rangefinder(self, physics: RCPhysics, noise: bool = True) -> np.ndarray:
@@ -432,30 +439,21 @@ class ObstacleAvoid(RCTask):
             out = np.clip(out, 0.0, self.config.rangefinder_max_m)
         return out
 
-    def get_observation(self, physics: RCPhysics):
-        # Built here rather than by the base class, for the same reason as before_step.
-        ego = arena_state(physics, 0)
+    def domain_observations(self, physics: RCPhysics, agent: int, states: list[CarState]) -> dict[str, np.ndarray]:
         obs = collections.OrderedDict()
-        obs["speed"] = np.array([ego.speed_mps])
-        obs["pose"] = np.array([ego.x_m, ego.y_m, ego.yaw_rad])
-        obs["progress"] = np.array([self.progress_m[0]])
-        obs["lateral_offset"] = np.zeros(1)
-        obs["heading_error"] = np.zeros(1)
         if self.n_cars > 1:
-            other = arena_state(physics, 1)
+            ego, other = states[0], states[1]
             dx, dy = other.x_m - ego.x_m, other.y_m - ego.y_m
             cos, sin = np.cos(ego.yaw_rad), np.sin(ego.yaw_rad)
             rel_yaw = float(wrap_angle(other.yaw_rad - ego.yaw_rad))
-            obs["others"] = np.array([[cos * dx + sin * dy, -sin * dx + cos * dy, other.speed_mps, rel_yaw]])
-        obs.update(self.extra_observations(physics, 0))
-        if self.common.pixels:
-            obs["fisheye"] = self._render(physics)[0].copy()
+            obs["others_ego_frame"] = np.array([[cos * dx + sin * dy, -sin * dx + cos * dy, other.speed_mps, rel_yaw]])
+        obs["rangefinder"] = self.rangefinder(physics)
         return obs
 
-    def extra_observations(self, physics: RCPhysics, agent: int) -> dict[str, np.ndarray]:
-        return {"rangefinder": self.rangefinder(physics)}
-
-    def extra_observation_specs(self, physics: RCPhysics) -> dict[str, specs.Array]:
-        return collections.OrderedDict(
-            rangefinder=specs.BoundedArray((3,), np.float64, 0.0, self.config.rangefinder_max_m, name="rangefinder")
-        )
+    def domain_observation_specs(self, physics: RCPhysics) -> dict[str, specs.Array]:
+        spec = collections.OrderedDict()
+        if self.n_cars > 1:
+            spec["others_ego_frame"] = specs.Array((1, 4), np.float64, name="others_ego_frame")
+        spec["rangefinder"] = specs.BoundedArray((3,), np.float64, 0.0, self.config.rangefinder_max_m,
+                                                 name="rangefinder")
+        return spec

@@ -1,8 +1,16 @@
 """What every RC-car task shares: commands, progress, statuses, observations, pixels.
 
 A task owns episode start, observation, reward and termination (dm_control's
-contract). Subclasses say where the cars start (`place_cars`), who drives the
-scripted cars (`scripted_drivers`) and when the scenario is won (`check_outcome`).
+contract). The base owns what every domain shares: commands (through each car's
+vehicle interface, world/interface.py, for the acting and the scripted cars
+alike), stepping, progress, statuses, the time limit and pixels. A domain
+overrides hooks only: where the cars start (`place_cars`), who drives the scripted
+cars (`scripted_drivers`), how car states are read (`car_states`: the track domain
+projects onto the circuit, the arena reads world-frame poses), what moves besides
+the cars (`before_physics`), bookkeeping after a step (`after_physics`), progress
+(`progress_delta`), failure and success (`check_failure`, `check_outcome`), the
+domain's observation terms (`domain_observations`) and its reward terms
+(`domain_reward_terms`).
 
 Episode statuses (`task.status`, and `info["status"]` in the Gymnasium adapter):
   running            the episode goes on
@@ -29,6 +37,7 @@ from rc_testbed.suite import rewards
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import RandomizationConfig, randomize
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M, CarState
+from rc_testbed.world.interface import DEFAULT_PROFILE, InterfaceProfile, get_profile
 from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta
 
 CONTROL_TIMESTEP_S = 0.04  # the paper's 25 Hz
@@ -49,7 +58,15 @@ class CommonConfig:
     randomization: RandomizationConfig | None = None  # None: no domain randomisation
     reward: rewards.RewardConfig = field(default_factory=rewards.RewardConfig)
     time_limit_s: float = 30.0
-    actuation_latency_s: float = 0.0  # agents' commands take effect this long after the observation
+    # The camera-to-wheel chain of every car (world/interface.py): a profile name, a dict
+    # ({"base": "paper", "compute_s": 0.02}) or an InterfaceProfile; "ideal" has no delay.
+    interface: InterfaceProfile | str | dict = DEFAULT_PROFILE
+    latency_s: float | None = None  # None: the profile's own mean delay; else its mean total delay (s)
+
+    def __post_init__(self):
+        # One resolved profile, so every artefact records the chain it ran with.
+        object.__setattr__(self, "interface", get_profile(self.interface, self.latency_s))
+        object.__setattr__(self, "latency_s", None)
 
 
 class RCTask(base.Task):
@@ -70,6 +87,8 @@ class RCTask(base.Task):
         self._drivers: dict[int, object] = {}
         self._renderer = None
         self._nominal = None
+        self.randomization_draws: dict = {}
+        self.interface_profile: InterfaceProfile = common.interface
 
     # ----- hooks for subclasses -------------------------------------------------
     def place_cars(self, physics: RCPhysics) -> None:
@@ -83,12 +102,6 @@ class RCTask(base.Task):
         """A success status, or None while the scenario goes on."""
         return None
 
-    def extra_observations(self, physics: RCPhysics, agent: int) -> dict[str, np.ndarray]:
-        return {}
-
-    def extra_observation_specs(self, physics: RCPhysics) -> dict[str, specs.Array]:
-        return {}
-
     def check_failure(self, physics: RCPhysics, states: list[CarState]) -> str | None:
         """Failure status of the acting cars (crash, off track), or None."""
         contacts = physics.contacts()
@@ -100,26 +113,87 @@ class RCTask(base.Task):
                 return "off_track"
         return None
 
+    def car_states(self, physics: RCPhysics) -> list[CarState]:
+        """Every car's state; the track domain projects each car onto the circuit."""
+        return physics.car_states()
+
+    def driver_states(self, physics: RCPhysics, states: list[CarState]) -> list[CarState]:
+        """What a scripted driver (or the expert labelling a frame) acts on: every car one mean
+        camera-to-wheel delay ahead, so its command fits the moment it takes effect."""
+        return physics.predicted_states(states, physics.compensation_horizon_s)
+
+    def before_physics(self, physics: RCPhysics) -> None:
+        """Move what is not a car (kinematic obstacles) before the physics of a control step."""
+
+    def after_physics(self, physics: RCPhysics, states: list[CarState], contacts) -> None:
+        """Domain bookkeeping after the physics of a control step, before the status is decided."""
+
+    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> np.ndarray:
+        """Signed distance (m) each car gained this step; along the track, safe at the lap wrap."""
+        s_now = np.array([s.s_m for s in states])
+        delta = progress_delta(physics.track, self._last_s, s_now)
+        self._last_s = s_now
+        return delta
+
+    def zero_reward_terms(self) -> dict[str, float]:
+        return _zero_terms()
+
+    def domain_reward_terms(self, physics: RCPhysics, states: list[CarState], agent: int, delta_m: float,
+                            contacts) -> dict[str, float]:
+        """The reward terms of one acting car for this step (their sum is the reward)."""
+        lat = states[agent].lateral_m
+        in_a_lane = any(in_lane(physics.track, lat, lane, CAR_HALF_WIDTH_M) for lane in LANES)
+        return rewards.reward_terms(delta_m, in_a_lane, any(agent in pair for pair in contacts),
+                                    self.status == "off_track", self.common.reward)
+
+    def domain_observations(self, physics: RCPhysics, agent: int, states: list[CarState]) -> dict[str, np.ndarray]:
+        """Observation terms after speed, pose and progress: the track frame here."""
+        ego = states[agent]
+        obs = collections.OrderedDict()
+        obs["lateral_offset"] = np.array([ego.lateral_m])
+        obs["heading_error"] = np.array([ego.heading_error_rad])
+        if self.n_cars > 1:
+            obs["others"] = _relative_others(physics, ego, [s for s in states if s.index != agent])
+        return obs
+
+    def domain_observation_specs(self, physics: RCPhysics) -> dict[str, specs.Array]:
+        spec = collections.OrderedDict()
+        for name in ("lateral_offset", "heading_error"):
+            spec[name] = specs.Array((1,), np.float64, name=name)
+        if self.n_cars > 1:
+            spec["others"] = specs.Array((self.n_cars - 1, 4), np.float64, name="others")
+        return spec
+
     # ----- dm_control Task interface ---------------------------------------------
     def initialize_episode(self, physics: RCPhysics) -> None:
         if self._nominal is None:
             self._nominal = _nominal_parameters(physics)
+        draws = {}
         if self.common.randomization is not None:
-            randomize(physics, self._nominal, self.random, self.common.randomization)
+            draws = randomize(physics, self._nominal, self.random, self.common.randomization)
+        self.randomization_draws = draws  # this episode's perturbations, for the dataset's attributes
         self.place_cars(physics)
         mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
-        states = physics.car_states()
+        states = self.car_states(physics)
         self._last_s = np.array([s.s_m for s in states])
         self.progress_m[:] = 0.0
         self.top_speed_mps[:] = 0.0
         self.applied_commands[:] = 0.0
-        physics.pending_commands.clear()
         self.status = "running"
-        self.reward_terms = [_zero_terms() for _ in range(self.common.agents)]
+        self.reward_terms = [self.zero_reward_terms() for _ in range(self.common.agents)]
         self._drivers = self.scripted_drivers(physics)
         for driver in self._drivers.values():
             # Drivers take a numpy Generator; derive it from dm_control's RandomState.
             driver.reset(np.random.default_rng(self.random.randint(2**31 - 1)))
+        profile = self.common.interface.scaled(draws.get("delay_scale", 1.0), draws.get("servo_slew_scale", 1.0))
+        self.interface_profile = profile
+        # Drawn last, and only when the chain is random, so the ideal chain leaves the
+        # episode's other draws as they were before interfaces existed.
+        random_chain = profile.camera_fps > 0 or profile.compute_jitter_s > 0 or profile.pwm_hz > 0
+        rng = np.random.default_rng(self.random.randint(2**31 - 1) if random_chain else 0)
+        physics.start_interfaces(profile, rng)
+        # The nominal delay, not this episode's randomised one: a driver knows its car, not the draw.
+        physics.compensation_horizon_s = self.common.interface.mean_delay_s()
 
     def action_spec(self, physics: RCPhysics):
         spec = specs.BoundedArray(
@@ -137,42 +211,30 @@ class RCTask(base.Task):
                 raise ValueError(
                     f"car{agent}: action must have shape (2,) = [steering, throttle], got shape {act.shape}"
                 )
-            if self.common.actuation_latency_s > 0:
-                due = physics.data.time + self.common.actuation_latency_s
-                self.applied_commands[agent] = physics.schedule_command(agent, act[0], act[1], due)
-            else:
-                self.applied_commands[agent] = physics.apply_command(agent, act[0], act[1])
-        states = physics.car_states() if self._drivers else None
-        for index, driver in self._drivers.items():
-            others = [s for s in states if s.index != index]
-            out = driver.act(states[index], others, physics.data.time)
-            self.applied_commands[index] = physics.apply_command(index, out.steering, out.throttle)
+            self.applied_commands[agent] = physics.send_command(agent, act[0], act[1])
+        if self._drivers:
+            states = self.driver_states(physics, self.car_states(physics))
+            for index, driver in self._drivers.items():
+                others = [s for s in states if s.index != index]
+                out = driver.act(states[index], others, physics.data.time)
+                self.applied_commands[index] = physics.send_command(index, out.steering, out.throttle)
+        self.before_physics(physics)
 
     def after_step(self, physics: RCPhysics) -> None:
-        states = physics.car_states()
-        s_now = np.array([s.s_m for s in states])
-        delta = progress_delta(physics.track, self._last_s, s_now)
-        self._last_s = s_now
+        states = self.car_states(physics)
+        delta = self.progress_delta(physics, states)
         self.progress_m += delta
         self.top_speed_mps = np.maximum(self.top_speed_mps, [s.speed_mps for s in states])
         contacts = physics.contacts()
+        self.after_physics(physics, states, contacts)
         status = self.check_failure(physics, states) or self.check_outcome(physics, states)
         if status is None and physics.data.time >= self.common.time_limit_s - 0.5 * CONTROL_TIMESTEP_S:
             status = "time_up"
         self.status = status or "running"
-        self.reward_terms = []
-        for agent in range(self.common.agents):
-            lat = states[agent].lateral_m
-            in_a_lane = any(in_lane(physics.track, lat, lane, CAR_HALF_WIDTH_M) for lane in LANES)
-            self.reward_terms.append(
-                rewards.reward_terms(
-                    delta[agent],
-                    in_a_lane,
-                    any(agent in pair for pair in contacts),
-                    self.status == "off_track",
-                    self.common.reward,
-                )
-            )
+        self.reward_terms = [
+            self.domain_reward_terms(physics, states, agent, float(delta[agent]), contacts)
+            for agent in range(self.common.agents)
+        ]
 
     def get_reward(self, physics: RCPhysics):
         totals = [float(sum(terms.values())) for terms in self.reward_terms]
@@ -184,7 +246,7 @@ class RCTask(base.Task):
 
     # ----- observations ----------------------------------------------------------
     def get_observation(self, physics: RCPhysics):
-        states = physics.car_states()
+        states = self.car_states(physics)
         images = self._render(physics) if self.common.pixels else None
         observations = []
         for agent in range(self.common.agents):
@@ -193,11 +255,7 @@ class RCTask(base.Task):
             obs["speed"] = np.array([ego.speed_mps])
             obs["pose"] = np.array([ego.x_m, ego.y_m, ego.yaw_rad])
             obs["progress"] = np.array([self.progress_m[agent]])
-            obs["lateral_offset"] = np.array([ego.lateral_m])
-            obs["heading_error"] = np.array([ego.heading_error_rad])
-            if self.n_cars > 1:
-                obs["others"] = _relative_others(physics, ego, [s for s in states if s.index != agent])
-            obs.update(self.extra_observations(physics, agent))
+            obs.update(self.domain_observations(physics, agent, states))
             if images is not None:
                 obs["fisheye"] = images[agent].copy()
             observations.append(obs)
@@ -205,11 +263,9 @@ class RCTask(base.Task):
 
     def observation_spec(self, physics: RCPhysics):
         spec = collections.OrderedDict()
-        for name, shape in (("speed", 1), ("pose", 3), ("progress", 1), ("lateral_offset", 1), ("heading_error", 1)):
+        for name, shape in (("speed", 1), ("pose", 3), ("progress", 1)):
             spec[name] = specs.Array((shape,), np.float64, name=name)
-        if self.n_cars > 1:
-            spec["others"] = specs.Array((self.n_cars - 1, 4), np.float64, name="others")
-        spec.update(self.extra_observation_specs(physics))
+        spec.update(self.domain_observation_specs(physics))
         if self.common.pixels:
             size = self.common.image_size
             spec["fisheye"] = specs.BoundedArray((size, size, 3), np.uint8, 0, 255, name="fisheye")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
@@ -10,6 +12,8 @@ from dm_control.mujoco import wrapper
 from rc_testbed.world.commands import DriveTrainConfig
 from rc_testbed.world.contact_watch import ContactWatch
 from rc_testbed.world.fleet import CarState, Fleet
+from rc_testbed.world.interface import CarInterface, InterfaceProfile
+from rc_testbed.world.prediction import rollout_pose, with_pose
 from rc_testbed.world.track import TrackConfig
 
 
@@ -24,44 +28,74 @@ class RCPhysics(dm_mujoco.Physics):
         physics = cls.from_model(wrapper.MjModel(model))
         physics.track = track
         physics.fleet = Fleet(physics.model.ptr, track)
-        physics.pending_commands = []
+        physics.interfaces = []
+        physics.compensation_horizon_s = 0.0  # how far ahead scripted drivers look (the task sets it)
         fleet = physics.fleet
         physics.contact_watch = ContactWatch(model, [h.body_id for h in fleet.handles],
                                              [h.geom_ids for h in fleet.handles], fleet.floor_geom)
         physics._touched = set()
         return physics
 
-    def schedule_command(self, index: int, steering, throttle, apply_at_s: float) -> tuple[float, float]:
-        """Validate a command now and apply it once sim time reaches `apply_at_s` (actuation latency).
+    def start_interfaces(self, profile: InterfaceProfile, rng: np.random.Generator) -> None:
+        """Give every car a fresh vehicle interface for an episode (same profile: identical cars)."""
+        dt = float(self.model.opt.timestep)
+        self.interfaces = [
+            CarInterface(profile, h, self.fleet.drive[h.index], np.random.default_rng(rng.integers(2**63)), dt)
+            for h in self.fleet.handles
+        ]
+        # Until its first command arrives, each car holds the wheel speed it was placed
+        # with (a car already driving), rather than braking towards a zero command.
+        model = self.model.ptr
+        for h in self.fleet.handles:
+            for actuator in h.actuator_ids[2:]:
+                joint = model.actuator_trnid[actuator, 0]
+                self.data.ctrl[actuator] = self.data.qvel[model.jnt_dofadr[joint]]
 
-        Returns the clipped command. Commands take effect at the first physics step
-        that starts at or after `apply_at_s`, so latency resolves to the 2 ms step.
-        """
-        from rc_testbed.world.commands import validate_command
+    def send_command(self, index: int, steering, throttle) -> tuple[float, float]:
+        """Send car `index` a command computed now; it reaches the wheels through its interface."""
+        return self.interfaces[index].submit(float(self.data.time), steering, throttle)
 
-        clipped = validate_command(steering, throttle, car=f"car{index}")
-        self.pending_commands.append((apply_at_s, index, clipped))
-        self.pending_commands.sort(key=lambda item: item[0])
-        return clipped
-
-    def _apply_due_commands(self) -> None:
-        now = self.data.time + 1e-9
-        while self.pending_commands and self.pending_commands[0][0] <= now:
-            _, index, (steering, throttle) = self.pending_commands.pop(0)
-            self.fleet.apply(self.data.ptr, index, steering, throttle)
+    def predicted_states(self, states: list[CarState], horizon_s: float) -> list[CarState]:
+        """Each car where it will be `horizon_s` from now: with its in-flight commands (world/prediction.py)."""
+        if horizon_s <= 0:
+            return states
+        now = float(self.data.time)
+        predicted = []
+        for state, interface in zip(states, self.interfaces):
+            current, target, flight = interface.steering_schedule(now)
+            x, y, yaw, rate = rollout_pose(state.x_m, state.y_m, state.yaw_rad, state.speed_mps, current, target,
+                                           flight, horizon_s, interface.drive.wheelbase_m,
+                                           interface.profile.servo_slew_rad_s)
+            predicted.append(with_pose(self.track, state, x, y, yaw, rate))
+        return predicted
 
     def step(self, nstep: int = 1) -> None:
-        """Advance `nstep` physics steps; contacts made at any of them are kept for `contacts()`."""
+        """Advance `nstep` physics steps; contacts made at any of them are kept for `contacts()`.
+
+        The control step is split where a command takes effect or a servo ramp ends
+        (whole physics steps: an event acts at the first step starting at or after
+        it), so the physics between events runs in one MuJoCo call.
+        """
         self._touched = set()
-        watch = self.contact_watch.in_reach(self.data.ptr, nstep * self.model.opt.timestep)
-        if not self.pending_commands and not watch:
-            super().step(nstep)
-            return
-        # Delayed commands fall inside the control step, and a car near another can touch
-        # it and bounce clear before the step ends: advance one physics step at a time.
-        for _ in range(nstep):
-            self._apply_due_commands()
-            super().step(1)
+        dt = float(self.model.opt.timestep)
+        watch = self.contact_watch.in_reach(self.data.ptr, nstep * dt)
+        remaining = nstep
+        while remaining:
+            now = float(self.data.time)
+            next_event = math.inf
+            for interface in self.interfaces:
+                interface.apply_due(self.data, now)
+                next_event = min(next_event, interface.next_event_s())
+            # A car near another can touch it and bounce clear within a control step: then
+            # one physics step at a time, so every touch is seen.
+            if watch:
+                chunk = 1
+            elif next_event == math.inf:
+                chunk = remaining
+            else:
+                chunk = min(remaining, max(1, math.ceil((next_event - now) / dt - 1e-6)))
+            super().step(chunk)
+            remaining -= chunk
             if watch:
                 self._touched.update(self.fleet.contacts(self.data.ptr))
 

@@ -2,6 +2,17 @@
 
 `randomize` is a pure function of the nominal parameters and the rng: it writes
 perturbed copies into the model, so episodes never compound perturbations.
+
+The ranges come in groups that can be asked for alone (`randomization="camera"`,
+or a list of groups) or all together (`randomization=True`):
+
+  appearance  light intensity, floor colour
+  camera      fisheye mount position and pitch
+  dynamics    tyre/floor grip, chassis mass and inertia
+  actuators   steering trim, motor gain, the vehicle interface's delay and servo speed
+
+Every draw is made whichever groups are on (a group that is off draws from a
+range of width 0), so turning one group on or off never changes another's values.
 """
 
 from __future__ import annotations
@@ -26,9 +37,42 @@ class RandomizationConfig:
     camera_tilt_rad: float = 0.03  # +- uniform pitch of the fisheye mount
     light_scale: tuple[float, float] = (0.6, 1.2)  # diffuse light intensity
     floor_tint: float = 0.15  # +- per RGB channel on the floor material
+    delay_scale: tuple[float, float] = (0.75, 1.5)  # camera-to-wheel delay (every part) of the episode
+    servo_slew_scale: tuple[float, float] = (0.7, 1.2)  # servo speed: battery voltage, load, wear
+
+    def __post_init__(self):
+        # TOML and JSON give lists; keep the frozen config hashable and comparable.
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(value))
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def for_groups(cls, groups) -> "RandomizationConfig":
+        """Default ranges for the named groups (see GROUPS), every other range off."""
+        groups = [groups] if isinstance(groups, str) else list(groups)
+        unknown = sorted(set(groups) - set(GROUPS))
+        if unknown:
+            raise ValueError(f"unknown randomisation group(s) {unknown}; groups are {list(GROUPS)} (or true for all)")
+        on = {name for group in groups for name in GROUPS[group]}
+        return cls(**{name: OFF[name] for name in OFF if name not in on})
+
+
+GROUPS = {
+    "appearance": ("light_scale", "floor_tint"),
+    "camera": ("camera_shift_m", "camera_tilt_rad"),
+    "dynamics": ("friction_scale", "mass_scale"),
+    "actuators": ("steering_trim_rad", "motor_gain", "delay_scale", "servo_slew_scale"),
+}
+# The value of each range that perturbs nothing.
+OFF = {
+    "friction_scale": (1.0, 1.0), "mass_scale": (1.0, 1.0), "motor_gain": (1.0, 1.0), "steering_trim_rad": 0.0,
+    "camera_shift_m": 0.0, "camera_tilt_rad": 0.0, "light_scale": (1.0, 1.0), "floor_tint": 0.0,
+    "delay_scale": (1.0, 1.0), "servo_slew_scale": (1.0, 1.0),
+}
 
 
 def randomize(physics, nominal: dict, rng: np.random.RandomState, config: RandomizationConfig) -> dict:
@@ -65,6 +109,9 @@ def randomize(physics, nominal: dict, rng: np.random.RandomState, config: Random
     if floor_material >= 0:
         tint = 1.0 + rng.uniform(-1, 1, 3) * config.floor_tint
         m.mat_rgba[floor_material, :3] = np.clip(nominal["mat_rgba"][floor_material, :3] * tint, 0, 1)
+    # Drawn last, so the draws above are those of the version before the interface existed.
+    draws["delay_scale"] = rng.uniform(*config.delay_scale)
+    draws["servo_slew_scale"] = rng.uniform(*config.servo_slew_scale)
     return draws
 
 

@@ -54,9 +54,18 @@ class Fleet:
             self._geom_owner[list(h.geom_ids)] = h.index
 
     def apply(self, data: mujoco.MjData, index: int, steering, throttle) -> tuple[float, float]:
-        """Validate, clip and apply a normalised command to car `index`; returns what was applied."""
+        """Validate, clip and apply a normalised command to car `index` at once; returns what was applied.
+
+        No delay and an instant servo (the `ideal` vehicle interface); the tasks send
+        commands through world/interface.py instead.
+        """
         steering, throttle = validate_command(steering, throttle, car=f"car{index}")
-        data.ctrl[list(self.handles[index].actuator_ids)] = command_to_ctrl(steering, throttle, self.drive[index])
+        h = self.handles[index]
+        ctrl = command_to_ctrl(steering, throttle, self.drive[index])
+        # Steering servos integrate their ctrl into the set-point: write the set-point, hold it.
+        data.act[list(h.steer_act_adr)] = ctrl[:2]
+        data.ctrl[list(h.actuator_ids[:2])] = 0.0
+        data.ctrl[list(h.actuator_ids[2:])] = ctrl[2:]
         return steering, throttle
 
     def state(self, data: mujoco.MjData, index: int) -> CarState:

@@ -158,6 +158,7 @@ class CarHandles:
     qpos_adr: int  # first of 7 root qpos entries (x, y, z, qw, qx, qy, qz)
     qvel_adr: int  # first of 6 root qvel entries (linear world, angular local)
     actuator_ids: tuple[int, ...]
+    steer_act_adr: tuple[int, int]  # activation (set-point) of each steering servo, in MjData.act
     geom_ids: frozenset[int]
     fisheye_camera: str
     chase_camera: str
@@ -181,6 +182,7 @@ def car_handles(model: mujoco.MjModel, index: int) -> CarHandles:
         qpos_adr=int(model.jnt_qposadr[joint_id]),
         qvel_adr=int(model.jnt_dofadr[joint_id]),
         actuator_ids=actuators,
+        steer_act_adr=(int(model.actuator_actadr[actuators[0]]), int(model.actuator_actadr[actuators[1]])),
         geom_ids=geoms,
         fisheye_camera=name(names.CAR_FISHEYE_CAMERA),
         chase_camera=name(names.CAR_CHASE_CAMERA),

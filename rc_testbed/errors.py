@@ -1,0 +1,11 @@
+"""The project's own error base: the command line turns these into one `rc-testbed CMD: error:` line."""
+
+from __future__ import annotations
+
+
+class RCTestbedError(Exception):
+    """Base of every error a user can cause and fix (the message says how)."""
+
+
+class TaskConfigError(RCTestbedError, TypeError, ValueError):
+    """Unknown or ill-typed task keywords (a TypeError and a ValueError too, as Python raises for a bad keyword or value)."""
