@@ -20,4 +20,4 @@ if _os.environ["MUJOCO_GL"] == "egl":
 # Export LP_NUM_THREADS before starting Python to choose otherwise.
 _os.environ.setdefault("LP_NUM_THREADS", "0")
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

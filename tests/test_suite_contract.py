@@ -121,7 +121,7 @@ def test_gymnasium_adapter_passes_env_checker(domain, task):
 
 
 def test_gymnasium_reports_status_and_reward_terms():
-    env = gymnasium.make("rc_testbed/OvertakeStraight-v0")
+    env = gymnasium.make("rc_testbed/OvertakeStraight-v1")
     obs, info = env.reset(seed=3)
     assert info["status"] == "running"
     for _ in range(400):

@@ -5,9 +5,9 @@
 # under the defaults, which are the real car's: every car drives through the paper
 # car's vehicle interface (about 38 ms from the frame to the wheels, a slew-limited
 # servo, a hobby ESC) with domain randomisation on, so the DAgger rounds label the
-# states a delayed network drives into; the targets are delay-aware (LEAD=1: each
-# window learns the expert's command one 40 ms frame later). About an hour
-# on a 2-core CPU. CPU training is deterministic under the seed, so on the same
+# states a delayed network drives into. The labels are delay-aware already: the
+# expert commands the state one mean delay ahead (rc_testbed/world/prediction.py).
+# About an hour on a 2-core CPU. CPU training is deterministic under the seed, so on the same
 # torch build this is expected to give the same network (see
 # assets/policies/README.md for how the shipped file was made). Every step
 # resumes: run it again after an interruption.
@@ -16,12 +16,13 @@
 #
 # PLAN=no_recovery tools/train_shipped_policy.sh runs/norec runs the same pipeline
 # without the recovery sessions: the ablation in the README's closed-loop section.
-# LEAD=0 trains on the labels of the frame itself (the ablation of delay-aware targets).
+# LEAD=1 trains each window on the label one 40 ms frame later (delay-aware targets
+# derived from the stored columns, the alternative to the expert's own compensation).
 set -euo pipefail
 W=${1:-runs/shipped}
 RC=${RC:-rc-testbed}
 PLAN=${PLAN:-paper}
-LEAD=${LEAD:-1}
+LEAD=${LEAD:-0}
 DS=$W/dataset
 
 $RC collect --out "$DS" --plan "$PLAN" --episodes 80 --episode-seconds 20 --workers 2 --no-progress

@@ -15,10 +15,10 @@ from rc_testbed.bench import Figure
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S as CONTROL_DT_S
 
 
-def _env_rate(task_kwargs: dict, steps: int) -> float:
+def _env_rate(task_kwargs: dict, steps: int, task: str = "lane_keep") -> float:
     from rc_testbed import suite
 
-    env = suite.load("track", "lane_keep", task_kwargs={"random": 0, "time_limit_s": 1e6, **task_kwargs})
+    env = suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6, **task_kwargs})
     try:
         env.reset()
         action = np.array([0.0, 0.5])
@@ -73,11 +73,18 @@ def _collection_rate(seconds: float) -> tuple[float, float]:
 def run(quick: bool = False) -> list[Figure]:
     steps = 50 if quick else 250
     blind = _env_rate({}, steps * 4)
+    # The vehicle interface's cost: the default (paper) chain against none, same run, two cars
+    # (the other car parked, commands held: the split control steps are all the difference).
+    two_ideal = _env_rate({"interface": "ideal", "end_on_overtake": False}, steps * 4, "overtake_straight")
+    two_paper = _env_rate({"end_on_overtake": False}, steps * 4, "overtake_straight")
     pixels = _env_rate({"pixels": True}, steps)
     loop_rate, policy_ms = _closed_loop_rate(steps, "default")
     paper_rate, paper_ms = _closed_loop_rate(steps // 2, "paper")
     figures = [
         Figure("suite.lane_keep_steps_per_s", blind, "steps/s", f"no pixels; RTF {blind * CONTROL_DT_S:.1f}x"),
+        Figure("suite.two_cars_paper_interface_steps_per_s", two_paper, "steps/s",
+               f"overtake_straight, no pixels, paper vehicle interface; {two_paper / two_ideal:.3f} of the "
+               f"ideal interface's {two_ideal:.0f} steps/s (same run)"),
         Figure("suite.lane_keep_pixels_steps_per_s", pixels, "steps/s",
                f"160 px fisheye; RTF {pixels * CONTROL_DT_S:.2f}x; {pixels / blind:.3f} of no-pixels (same run)"),
         Figure("suite.closed_loop_cnn3d_steps_per_s", loop_rate, "steps/s",

@@ -4,9 +4,12 @@
     env = suite.load("track", "overtake_straight", task_kwargs={"random": 0, "pixels": True})
     timestep = env.reset()
 
-Scenarios are data: `tasks/*.toml` names each task, its kind (which config and
-task class), its tags and its default keywords. `task_kwargs` override those
-defaults; `random` seeds the episode sequence as in dm_control.
+Scenarios are data: `tasks/*.toml` names each task, its kind (which config,
+task class and scene: `registry.TaskKind`), its tags and its default keywords.
+`task_kwargs` override those defaults; `random` seeds the episode sequence as in
+dm_control. New scenarios and kinds come without editing the package:
+`add_scenarios("my_tasks.toml")`, `add_scenario(...)`, `register_kind(...)`, or a
+kind named as `"my_module:MY_KIND"` in the scenario.
 
 Task keywords are the fields of the kind's config dataclass (for example
 `OvertakeConfig`), plus the fields of `CommonConfig` (agents, pixels,
@@ -24,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 from collections import OrderedDict
+from pathlib import Path
 
 import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
 from rc_testbed import paths
@@ -32,42 +36,45 @@ from rc_testbed.suite import arena, track_tasks
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCEnvironment
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import GROUPS, RandomizationConfig
+from rc_testbed.suite.registry import KINDS, TaskKind, register_kind, resolve_kind
 from rc_testbed.suite.rewards import RewardConfig
-from rc_testbed.world.scene import SceneConfig, build_model
 from rc_testbed.world.track import TrackConfig
 
-# kind -> (config class, task class, scene builder(config) -> MjModel)
-KINDS = {
-    "lane_keep": (
-        track_tasks.LaneKeepConfig,
-        track_tasks.LaneKeep,
-        lambda c: build_model(SceneConfig(track=c.track, n_cars=c.n_cars)),
-    ),
-    "overtake": (
-        track_tasks.OvertakeConfig,
-        track_tasks.Overtake,
-        lambda c: build_model(SceneConfig(track=c.track, n_cars=2)),
-    ),
-    "obstacle_avoid": (arena.ObstacleAvoidConfig, arena.ObstacleAvoid, arena.build_arena_model),
-}
+for _name, _kind in (("lane_keep", track_tasks.LANE_KEEP), ("overtake", track_tasks.OVERTAKE),
+                     ("obstacle_avoid", arena.OBSTACLE_AVOID)):
+    register_kind(_name, _kind)
+
+SCENARIOS: OrderedDict = OrderedDict()
+ALL_TASKS: tuple = ()
+TAGS: tuple = ()
 
 
-def _read_scenarios() -> OrderedDict:
-    """Every `tasks/<domain>.toml`, in name order; the file's stem is the domain."""
-    scenarios = OrderedDict()
-    for path in sorted(paths.TASKS_DIR.glob("*.toml")):
-        domain, filename = path.stem, path.name
-        with open(path, "rb") as handle:
-            for task, entry in tomllib.load(handle).items():
-                if entry["kind"] not in KINDS:
-                    raise ValueError(f"{filename}: task {task!r} has unknown kind {entry['kind']!r}")
-                scenarios[(domain, task)] = entry
-    return scenarios
+def add_scenario(domain: str, task: str, kind: str, description: str = "", tags=(), kwargs: dict | None = None,
+                 where: str = "") -> None:
+    """Register one scenario (what a table of `tasks/<domain>.toml` does); `kind` may be 'module:ATTRIBUTE'."""
+    global ALL_TASKS, TAGS
+    resolve_kind(kind, where or f"{domain}/{task}")
+    SCENARIOS[(domain, task)] = {"kind": kind, "description": description, "tags": list(tags),
+                                 "kwargs": dict(kwargs or {})}
+    ALL_TASKS = tuple(SCENARIOS)
+    TAGS = tuple(sorted({tag for entry in SCENARIOS.values() for tag in entry["tags"]}))
 
 
-SCENARIOS = _read_scenarios()
-ALL_TASKS = tuple(SCENARIOS)
-TAGS = tuple(sorted({tag for entry in SCENARIOS.values() for tag in entry.get("tags", [])}))
+def add_scenarios(path) -> list[tuple[str, str]]:
+    """Register every table of a scenario file (`tasks/*.toml` format; the file's stem is the domain)."""
+    path = Path(path)
+    with open(path, "rb") as handle:
+        tables = tomllib.load(handle)
+    added = []
+    for task, entry in tables.items():
+        add_scenario(path.stem, task, entry["kind"], entry.get("description", ""), entry.get("tags", []),
+                     entry.get("kwargs", {}), where=f"{path.name}: task {task!r}")
+        added.append((path.stem, task))
+    return added
+
+
+for _path in sorted(paths.TASKS_DIR.glob("*.toml")):
+    add_scenarios(_path)
 
 
 def tasks_with_tag(tag: str) -> tuple[tuple[str, str], ...]:
@@ -94,7 +101,7 @@ def _check_name(domain_name: str, task_name: str) -> tuple[str, str]:
 def make_config(domain_name: str, task_name: str, task_kwargs: dict | None = None):
     """The task's frozen config: scenario defaults, then `task_kwargs` (without `random`)."""
     entry = SCENARIOS[_check_name(domain_name, task_name)]
-    config_cls = KINDS[entry["kind"]][0]
+    config_cls = resolve_kind(entry["kind"]).config_cls
     kwargs = {**entry.get("kwargs", {}), **dict(task_kwargs or {})}
     kwargs.pop("random", None)
     return build_config(config_cls, kwargs, f"{domain_name}/{task_name}")
@@ -110,14 +117,16 @@ def build_config(config_cls, kwargs: dict, where: str):
         raise TaskConfigError(f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}")
     default_common = next(f for f in dataclasses.fields(config_cls) if f.name == "common").default_factory()
     common_kwargs = {k: kwargs.pop(k) for k in list(kwargs) if k in common_fields}
-    if "randomization" in common_kwargs:
-        common_kwargs["randomization"] = _randomization(common_kwargs["randomization"])
-    if isinstance(common_kwargs.get("reward"), dict):
-        common_kwargs["reward"] = RewardConfig(**common_kwargs["reward"])
-    if isinstance(kwargs.get("track"), dict):
-        kwargs["track"] = TrackConfig(**kwargs["track"])
     try:
+        if "randomization" in common_kwargs:
+            common_kwargs["randomization"] = _randomization(common_kwargs["randomization"])
+        if isinstance(common_kwargs.get("reward"), dict):
+            common_kwargs["reward"] = RewardConfig(**common_kwargs["reward"])
+        if isinstance(kwargs.get("track"), dict):
+            kwargs["track"] = TrackConfig(**kwargs["track"])
         return config_cls(**kwargs, common=dataclasses.replace(default_common, **common_kwargs))
+    except TaskConfigError as err:
+        raise TaskConfigError(f"{where}: {err}") from None
     except (TypeError, ValueError) as err:
         # A wrong value (a bad lane, profile or range): one line naming the task.
         raise TaskConfigError(f"{where}: {err}") from err
@@ -146,9 +155,9 @@ def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, envi
     """A `dm_control.rl.control.Environment` for one task (see module docstring)."""
     config = make_config(domain_name, task_name, task_kwargs)
     random = (task_kwargs or {}).get("random")
-    _, task_cls, scene = KINDS[SCENARIOS[(domain_name, task_name)]["kind"]]
-    physics = RCPhysics.from_scene(scene(config), config.track)
-    task = task_cls(config, random=random)
+    kind = resolve_kind(SCENARIOS[(domain_name, task_name)]["kind"])
+    physics = RCPhysics.from_scene(kind.build_scene(config), config.track)
+    task = kind.task_cls(config, random=random)
     env_kwargs = dict(environment_kwargs or {})
     env_kwargs.setdefault("time_limit", config.common.time_limit_s)
     if "n_sub_steps" not in env_kwargs:
@@ -159,4 +168,5 @@ def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, envi
     return RCEnvironment(physics, task, **env_kwargs)
 
 
-__all__ = ["ALL_TASKS", "TAGS", "load", "make_config", "tasks_with_tag", "describe"]
+__all__ = ["ALL_TASKS", "KINDS", "TAGS", "TaskKind", "add_scenario", "add_scenarios", "describe", "load",
+           "make_config", "register_kind", "tasks_with_tag"]

@@ -63,6 +63,7 @@ from dm_env import specs
 from rc_testbed.drivers.base import clean_output
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCTask
 from rc_testbed.suite.physics import RCPhysics
+from rc_testbed.suite.registry import TaskKind
 from rc_testbed.world import names
 from rc_testbed.world.fleet import CarState
 from rc_testbed.world.scene import SceneConfig, build_spec, car_forward_speed, car_pose, set_car_pose
@@ -457,3 +458,6 @@ class ObstacleAvoid(RCTask):
         spec["rangefinder"] = specs.BoundedArray((3,), np.float64, 0.0, self.config.rangefinder_max_m,
                                                  name="rangefinder")
         return spec
+
+
+OBSTACLE_AVOID = TaskKind(ObstacleAvoidConfig, ObstacleAvoid, build_arena_model)

@@ -1,9 +1,9 @@
-"""Gymnasium adapter: every suite task as `rc_testbed/<TaskName>-v0`.
+"""Gymnasium adapter: every suite task as `rc_testbed/<TaskName>-v1`.
 
     import gymnasium, rc_testbed.suite.gym_adapter  # registers the ids
-    env = gymnasium.make("rc_testbed/OvertakeStraight-v0", task_kwargs={"pixels": True})
+    env = gymnasium.make("rc_testbed/OvertakeStraight-v1", task_kwargs={"pixels": True})
 
-(or `gymnasium.make("rc_testbed.suite.gym_adapter:rc_testbed/OvertakeStraight-v0")`,
+(or `gymnasium.make("rc_testbed.suite.gym_adapter:rc_testbed/OvertakeStraight-v1")`,
 which imports this module itself). Single-agent tasks only; for the two-agent
 mode use `rc_testbed.suite.load` directly.
 
@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from rc_testbed import suite
 
-ENV_VERSION = 0
+ENV_VERSION = 1  # v1: every car drives through the vehicle interface (the paper car by default)
 
 
 def env_id(domain: str, task: str) -> str:

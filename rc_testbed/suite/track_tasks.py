@@ -23,7 +23,15 @@ contact - 10 on leaving the track (terms in `task.reward_terms`).
 Ends: crashed, off_track (terminal, discount 0), lap_complete / overtake_complete
 (success, terminal), time_up (time limit, discount 1).
 
+Commands reach every car (the acting ones and the scripted ones) through the
+vehicle interface (`interface`, `latency_s`; world/interface.py): by default the
+paper car's camera-to-wheel chain, about 38 ms, a slew-limited servo and a hobby
+ESC. `interface="ideal"` is the v0 behaviour.
+
 Version history
+  v1 (0.2.0): the vehicle interface, default `paper`; scripted drivers act on the
+              cars predicted one mean delay ahead; `actuation_latency_s` replaced by
+              `interface` and `latency_s`.
   v0 (0.1.0): first release.
 """
 
@@ -35,8 +43,9 @@ import numpy as np
 
 from rc_testbed.suite.base import CommonConfig, RCTask
 from rc_testbed.suite.physics import RCPhysics
+from rc_testbed.suite.registry import TaskKind
 from rc_testbed.world.fleet import CAR_HALF_LENGTH_M, CAR_HALF_WIDTH_M, CarState
-from rc_testbed.world.scene import pose_on_track, set_car_pose
+from rc_testbed.world.scene import SceneConfig, build_model, pose_on_track, set_car_pose
 from rc_testbed.world.track import (
     LANE_INNER,
     LANE_OUTER,
@@ -200,3 +209,15 @@ class Overtake(RCTask):
         if self.passed and back_in_lane and self.config.end_on_overtake:
             return "overtake_complete"
         return None
+
+
+def build_lane_keep_scene(config: LaneKeepConfig):
+    return build_model(SceneConfig(track=config.track, n_cars=config.n_cars))
+
+
+def build_overtake_scene(config: OvertakeConfig):
+    return build_model(SceneConfig(track=config.track, n_cars=2))
+
+
+LANE_KEEP = TaskKind(LaneKeepConfig, LaneKeep, build_lane_keep_scene)
+OVERTAKE = TaskKind(OvertakeConfig, Overtake, build_overtake_scene)
