@@ -9,3 +9,15 @@ class RCTestbedError(Exception):
 
 class TaskConfigError(RCTestbedError, TypeError, ValueError):
     """Unknown or ill-typed task keywords (a TypeError and a ValueError too, as Python raises for a bad keyword or value)."""
+
+
+class ConfigError(RCTestbedError, ValueError):
+    """Settings or inputs that cannot work together (too few episodes, a resume with other settings)."""
+
+
+class ArgumentError(ConfigError):
+    """A command-line value out of range, or a path that cannot be used; the message names the flag."""
+
+
+class DeviceUnavailable(RCTestbedError, RuntimeError):
+    """The requested compute device (e.g. CUDA) is not there."""

@@ -216,8 +216,9 @@ def test_summary_cli(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 80
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert cli_main(["summary", str(tmp_path / "missing")]) == 1
-    assert "does not exist" in capsys.readouterr().err
+    assert cli_main(["summary", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rc-testbed summary: error:") and "does not exist" in err and len(err.splitlines()) == 1
 
 
 def test_synthetic_images_encode_labels(tmp_path):

@@ -139,3 +139,25 @@ def test_driver_output_validates():
         DriverOutput(0.0, 0.0, float("nan"), 0.0, True, "lap", "x")
     with pytest.raises(ValueError, match="mode"):
         DriverOutput(0.0, 0.0, 0.0, 0.0, True, "race", "x")
+
+
+def test_demonstration_noise_keeps_the_experts_mode_gate_and_clean_label():
+    from rc_testbed.drivers.dart import DART
+
+    class Fixed:
+        def reset(self, rng):
+            pass
+
+        def act(self, ego, others=(), time_s=0.0):
+            return DriverOutput(0.2, 0.5, 0.2, 0.5, False, "overtake", "pass")
+
+    noisy = DART(Fixed(), 0.1, 0.05, keep_mode=True)
+    noisy.reset(np.random.default_rng(0))
+    outs = [noisy.act(None) for _ in range(200)]
+    assert all(o.mode == "overtake" and o.gate is False and o.label_steering == 0.2 for o in outs)
+    executed = np.array([o.steering for o in outs])
+    assert executed.std() == pytest.approx(0.1, rel=0.2) and abs(executed.mean() - 0.2) < 0.03
+    # Without keep_mode it is a DART session: every frame a 'dart' label.
+    plain = DART(Fixed(), 0.1, 0.05)
+    plain.reset(np.random.default_rng(0))
+    assert plain.act(None).mode == "dart" and plain.act(None).gate is True

@@ -250,3 +250,11 @@ def test_predicted_states_are_the_current_ones_without_delay_and_ahead_with_it()
     assert physics.compensation_horizon_s == pytest.approx(PAPER.mean_delay_s())
     moved = math.hypot(ahead.x_m - states[0].x_m, ahead.y_m - states[0].y_m)
     assert moved == pytest.approx(4.0 * PAPER.mean_delay_s(), rel=0.05)
+
+
+def test_profiles_survive_a_strict_json_round_trip():
+    import json
+
+    for profile in (PAPER, IDEAL):
+        text = json.dumps(profile.to_dict(), allow_nan=False)
+        assert get_profile(json.loads(text)) == profile

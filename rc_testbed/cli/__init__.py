@@ -8,6 +8,7 @@ imports happen inside each command so `rc-testbed --help` stays fast.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import pkgutil
 import sys
@@ -41,9 +42,25 @@ def main(argv: list[str] | None = None) -> int:
     except _user_errors() as err:
         # Bad input (a missing file, a damaged dataset, a checkpoint of another network,
         # no GL back end): the message says what to do; a traceback would bury it.
-        print(f"rc-testbed {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return _one_line_error(args.command, err)
+    except OSError as err:
+        # The file system said no (read-only folder, full disk, a file where a folder
+        # belongs): the user's to fix as well. Other OS errors are bugs: keep the traceback.
+        if err.errno not in _USER_ERRNOS:
+            raise
+        return _one_line_error(args.command, err)
     return int(result or 0)
+
+
+_USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENOTDIR,
+                errno.EISDIR, errno.EEXIST, errno.ENOENT, errno.ENAMETOOLONG}
+
+
+def _one_line_error(command: str, err: BaseException) -> int:
+    """Print `rc-testbed COMMAND: error: MESSAGE` on one line (a multi-line message is joined); returns 2."""
+    message = "; ".join(line.strip() for line in str(err).splitlines() if line.strip()) or type(err).__name__
+    print(f"rc-testbed {command}: error: {message}", file=sys.stderr)
+    return 2
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
@@ -52,12 +69,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from rc_testbed.gl import GLUnavailableError
     from rc_testbed.world.commands import CommandError
 
-    errors = [RCTestbedError, FileNotFoundError, DatasetError, GLUnavailableError, CommandError]
-    if "torch" in sys.modules:  # only a command that loaded torch can meet a bad checkpoint
-        from rc_testbed.policy.checkpoint import CheckpointMismatch
-
-        errors.append(CheckpointMismatch)
-    return tuple(errors)
+    # CheckpointMismatch is an RCTestbedError.
+    return (RCTestbedError, FileNotFoundError, DatasetError, GLUnavailableError, CommandError)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,11 @@ def _main(args) -> int:
     if args.list:
         print("\n".join(bench.areas()))
         return 0
+    unknown = sorted(set(args.only or ()) - set(bench.areas()))
+    if unknown:
+        from rc_testbed.errors import ArgumentError
+
+        raise ArgumentError(f"--only: unknown benchmark area(s) {unknown}; choose from {list(bench.areas())}")
     log = (lambda name: print(f"[bench] {name} ...", file=sys.stderr))
     figures = bench.run(only=args.only, quick=args.quick, progress=log)
     if args.json:

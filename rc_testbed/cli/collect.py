@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli import validate
 from rc_testbed.cli.options import add_interface_options, check_task_kwargs, latency_s, parse_task_kwargs
 
 
@@ -19,6 +20,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-randomize", action="store_true",
                    help="no domain randomisation (on by default: light, floor, camera mount, grip, mass, actuators; "
                         "one group: --task-kwargs '{\"randomization\": \"camera\"}')")
+    p.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
+                   help="DART-style noise on the executed steering of every demonstration but the recovery "
+                        "sessions (throttle gets half); the labels stay clean. Default 0")
     add_interface_options(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
@@ -31,9 +35,11 @@ def _main(args) -> int:
 
     from rc_testbed.collect.plan import get_plan
 
+    _check_numbers(args)
     task_kwargs = parse_task_kwargs(args.task_kwargs)
     latency_s(args.latency_ms)
-    config = CollectConfig(
+    config = validate.build(
+        CollectConfig,
         plan=args.plan,
         episodes=args.episodes,
         episode_seconds=args.episode_seconds,
@@ -43,9 +49,11 @@ def _main(args) -> int:
         interface=args.profile,
         latency_ms=args.latency_ms,
         task_kwargs=task_kwargs,
+        demo_noise_std=args.demo_noise,
     )
     check_task_kwargs("track", sorted({item.task for item in get_plan(args.plan)}),
                       {**task_kwargs, **config.interface_kwargs()})
+    validate.output_dir("--out", args.out)
     stats = collect(args.out, config, workers=args.workers, progress=not args.no_progress)
     if stats["episodes_recorded"]:
         rate = stats["frames_recorded"] / stats["wall_s"]
@@ -61,3 +69,19 @@ def _main(args) -> int:
           + ", ".join(f"{kind} {share:.0%}" for kind, share in shares.items())
           + "  (paper: overtake 50%, recovery 25%, laps 25%)")
     return 0
+
+
+MAX_IMAGE_SIZE = 1024  # px; the paper's fisheye is 160
+
+
+def _check_numbers(args) -> None:
+    from rc_testbed.collect.plan import DAGGER_FIRST_INDEX, EPISODE_SEED_STRIDE, MAX_COLLECTION_SEED
+
+    # Episode indices from DAGGER_FIRST_INDEX on belong to DAgger rounds; seeds stay below
+    # the held-out evaluation seeds (collect.plan.episode_seed).
+    validate.int_range("--episodes", args.episodes, 1, DAGGER_FIRST_INDEX)
+    validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
+    validate.int_range("--workers", args.workers, 1, 256)
+    validate.seed("--seed", args.seed, MAX_COLLECTION_SEED // EPISODE_SEED_STRIDE - 1,
+                  f" (episode seeds stay below the held-out evaluation seeds, {MAX_COLLECTION_SEED}+)")
+    validate.int_range("--image-size", args.image_size, 16, MAX_IMAGE_SIZE)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli import validate
 from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
 
 
@@ -26,12 +27,23 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
-    from rc_testbed.collect.dagger import DaggerConfig, dagger_round
+    from pathlib import Path
 
+    from rc_testbed.collect.dagger import MAX_ROUNDS, DaggerConfig, dagger_round
+    from rc_testbed.collect.plan import EPISODES_PER_ROUND
+
+    validate.int_range("--round", args.round, 1, MAX_ROUNDS)
+    validate.int_range("--episodes", args.episodes, 1, EPISODES_PER_ROUND)
+    validate.fraction("--beta", args.beta)
+    validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
+    validate.int_range("--workers", args.workers, 1, 256)
     latency_s(args.latency_ms)
-    config = DaggerConfig(learner=args.policy, round=args.round, episodes=args.episodes, beta=args.beta,
-                          plan=args.plan, episode_seconds=args.episode_seconds, interface=args.profile,
-                          latency_ms=args.latency_ms, task_kwargs=parse_task_kwargs(args.task_kwargs))
+    if Path(args.policy).is_file():  # a missing one is reported after the dataset, by dagger_round
+        validate.policy_checkpoint("--policy", args.policy)
+    config = validate.build(DaggerConfig, learner=args.policy, round=args.round, episodes=args.episodes,
+                            beta=args.beta, plan=args.plan, episode_seconds=args.episode_seconds,
+                            interface=args.profile, latency_ms=args.latency_ms,
+                            task_kwargs=parse_task_kwargs(args.task_kwargs))
     stats = dagger_round(args.data, config, workers=args.workers, progress=not args.no_progress)
     print(f"DAgger round {config.round}: recorded {stats['episodes_recorded']} episodes "
           f"({stats['frames_recorded']} frames) in {stats['wall_s']:.0f} s, skipped {stats['episodes_skipped']} "

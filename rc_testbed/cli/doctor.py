@@ -13,6 +13,9 @@ def register(subparsers) -> None:
 
 def _main(args) -> int:
     from rc_testbed import gl
+    from rc_testbed.cli import validate
+
+    validate.positive("--seconds", args.seconds, high=600.0, unit=" (seconds)")
 
     try:
         info = gl.backend_info()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from rc_testbed.cli import validate
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("dqn", help="DQN obstacle avoidance with three distance sensors (train, play, compare)")
@@ -41,22 +43,51 @@ def register(subparsers) -> None:
 
 
 def _train(args) -> int:
+    from rc_testbed.errors import ArgumentError
+
+    validate.int_range("--frames", args.frames, 1)
+    for size in args.hidden:
+        validate.int_range("--hidden", size, 1, 65_536)
+    validate.seed("--seed", args.seed)
+    validate.int_range("--envs", args.envs, 1, 256)
+    validate.non_negative("--noise", args.noise, unit=" (m)")
+    extra = _parse_set(args.set)
+    validate.output_dir("--out", args.out)
+
+    import dataclasses
+
     from rc_testbed.dqn import DQNConfig, train
 
-    extra = {key: json.loads(value) for key, value in (item.split("=", 1) for item in args.set)}
+    fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs",
+             "task_kwargs": "--noise"}
+    fields = {f.name for f in dataclasses.fields(DQNConfig)}
+    for key in extra:
+        if key in fixed:
+            raise ArgumentError(f"--set {key}=...: set it with {fixed[key]}")
+        if key not in fields:
+            raise ArgumentError(f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are "
+                                f"{sorted(fields - set(fixed))}")
     task_kwargs = {"rangefinder_noise_m": args.noise} if args.noise else {}
-    config = DQNConfig(frames=args.frames, hidden=tuple(args.hidden), seed=args.seed, n_envs=args.envs,
-                       task_kwargs=task_kwargs, **extra)
+    try:
+        config = DQNConfig(frames=args.frames, hidden=tuple(args.hidden), seed=args.seed, n_envs=args.envs,
+                           task_kwargs=task_kwargs, **extra)
+    except (TypeError, ValueError) as err:
+        raise ArgumentError(f"--set: {err}") from None
     summary = train(config, args.out)
     print(json.dumps(summary, indent=2))
     return 130 if summary["interrupted"] else 0
 
 
 def _play(args) -> int:
+    _check_episodes(args)
+    validate.int_range("--size", args.size, 16, 4096)
+    policy_spec = _check_policy(args.policy)
+    if args.video:
+        validate.output_file("--video", args.video)
     from rc_testbed.dqn.play import load_policy, play
     from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
-    results = play(load_policy(args.policy), args.episodes, args.seed, video=args.video, camera=args.camera,
+    results = play(load_policy(policy_spec), args.episodes, args.seed, video=args.video, camera=args.camera,
                    size=args.size, time_limit_s=args.time_limit)
     for r in results:
         print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * CONTROL_TIMESTEP_S:5.1f} s, {r.status}")
@@ -66,6 +97,11 @@ def _play(args) -> int:
 
 
 def _compare(args) -> int:
+    _check_episodes(args)
+    if args.policy:
+        _check_policy(args.policy, baselines=False)
+    if args.json:
+        validate.output_file("--json", args.json)
     from rc_testbed.dqn.baselines import RandomPolicy, format_scores, rule_action, score_policies
     from rc_testbed.dqn.play import load_policy
 
@@ -83,3 +119,45 @@ def _compare(args) -> int:
             json.dump({name: {"median_m": s.median_m, "crash_fraction": s.crash_fraction,
                               "distances_m": s.distances.tolist()} for name, s in scores.items()}, handle, indent=2)
     return 0
+
+
+def _parse_set(items: list[str]) -> dict:
+    """`--set KEY=JSON ...` as a dict; one-line errors."""
+    from rc_testbed.errors import ArgumentError
+
+    extra = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ArgumentError(f"--set {item!r}: write KEY=JSON, e.g. lr=1e-3 or tau=0.005")
+        try:
+            extra[key] = json.loads(value)
+        except json.JSONDecodeError:
+            raise ArgumentError(f"--set {item!r}: {value!r} is not JSON (a number, true/false, null, "
+                                "or a quoted string)") from None
+    return extra
+
+
+def _check_episodes(args) -> None:
+    validate.int_range("--episodes", args.episodes, 1, 100_000)
+    validate.seed("--seed", args.seed, validate.SEED_MAX - args.episodes + 1,
+                  f" so that all {args.episodes} episode seeds stay valid")
+    validate.positive("--time-limit", args.time_limit, high=3600.0, unit=" (seconds)")
+
+
+def _check_policy(spec: str, baselines: bool = True) -> str:
+    """'rule' / 'random' (where allowed), or a readable DQN checkpoint (loaded once to check it)."""
+    from rc_testbed.errors import ArgumentError
+
+    if baselines and spec in ("rule", "random"):
+        return spec
+    hint = ("give 'rule', 'random' or " if baselines else "give ") + "a checkpoint of `rc-testbed dqn train`"
+    validate.input_file("--policy", spec, hint)
+    from rc_testbed.dqn.agent import DQNAgent
+    from rc_testbed.policy.checkpoint import CheckpointMismatch
+
+    try:
+        DQNAgent.load(spec)
+    except CheckpointMismatch as err:
+        raise ArgumentError(f"--policy {err}") from None
+    return spec

@@ -20,6 +20,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="folder for results.json, table.md, trajectories.png, video")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed set (trial seeds 1e6 + 1000 seed + k)")
     add_interface_options(p)
+    p.add_argument("--compute-ms", default=None, metavar="MS|measured",
+                   help="the policy's compute time in the vehicle interface (default: the profile's 12 ms, a Jetson "
+                        "TX2 assumption); 'measured': the median act() time of this policy on this machine")
     p.add_argument("--trial-seconds", type=float, default=12.0)
     p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock, as on the car")
     p.add_argument("--no-video", action="store_true")
@@ -54,6 +57,7 @@ def _main(args) -> int:
     delay_s = latency_s(args.latency_ms)
     suite.make_config("track", args.task, {**task_kwargs, "interface": args.profile, "latency_s": delay_s})
     config = EvalConfig(
+        compute_ms=_compute_ms(args, device),
         task=args.task,
         trials=args.trials or 20,
         seed=args.seed,
@@ -91,3 +95,25 @@ def _robustness(args, device: str) -> int:
         raise RCTestbedError(str(err)) from None
     print(f"{len(report['rows'])} cells; wrote {args.out}/robustness.md, robustness.json, robustness.png")
     return 0
+
+
+def _compute_ms(args, device: str) -> float | None:
+    if args.compute_ms is None:
+        return None
+    if args.compute_ms == "measured":
+        from rc_testbed.deploy.evaluate import measured_compute_ms
+        from rc_testbed.deploy.policies import load_policy
+
+        policy = load_policy(args.policy, device=device)
+        if not policy.needs_pixels:
+            return None  # the expert reads the simulator: nothing to measure
+        value = measured_compute_ms(policy)
+        print(f"measured policy compute time: {value:.2f} ms per frame on {device}")
+        return value
+    try:
+        value = float(args.compute_ms)
+    except ValueError:
+        raise RCTestbedError(f"--compute-ms must be milliseconds or 'measured', got {args.compute_ms!r}") from None
+    if not 0 <= value < 1000:
+        raise RCTestbedError(f"--compute-ms must be in [0, 1000) ms, got {value}")
+    return value

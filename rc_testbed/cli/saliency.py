@@ -15,6 +15,13 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
+    from rc_testbed.cli import validate
+
+    validate.int_range("--frames", args.frames, 1, 1000)
+    validate.seed("--seed", args.seed)
+    for path in args.policy:
+        validate.policy_checkpoint("--policy", path)
+    validate.output_dir("--out", args.out)
     from rc_testbed.policy.saliency import render_saliency
 
     result = render_saliency(args.policy, args.data, args.out, frames=args.frames, seed=args.seed)

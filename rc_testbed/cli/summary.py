@@ -15,14 +15,14 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
-    from rc_testbed.data import DatasetError, format_summary, summarize
+    from rc_testbed.cli import validate
+    from rc_testbed.data import format_summary, summarize
     from rc_testbed.data.summary import plot_summary
 
-    try:
-        summary = summarize(args.dataset_dir)
-    except DatasetError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    if args.plot:
+        validate.output_file("--plot", args.plot)
+    # A DatasetError (no such folder, a damaged dataset) becomes the one-line `error:` of rc_testbed.cli.
+    summary = summarize(args.dataset_dir)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

@@ -18,6 +18,13 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
+    from rc_testbed.cli import validate
+
+    validate.int_range("--epochs", args.epochs, 1, 100_000)
+    validate.int_range("--batch-size", args.batch_size, 1, 65_536)
+    validate.seed("--seed", args.seed)
+    validate.device("--device", args.device)
+    validate.output_dir("--out", args.out)
     from rc_testbed.policy.table1 import format_table1, run_table1
 
     result = run_table1(args.data, args.out, epochs=args.epochs, preset_name=args.preset, device=args.device,

@@ -13,6 +13,10 @@ def _main(args) -> int:
     from rc_testbed import suite
     from rc_testbed.suite.gym_adapter import env_id
 
+    if args.tag and args.tag not in suite.TAGS:
+        from rc_testbed.errors import ArgumentError
+
+        raise ArgumentError(f"--tag {args.tag!r} is no tag; tags are {list(suite.TAGS)}")
     tasks = suite.tasks_with_tag(args.tag) if args.tag else suite.ALL_TASKS
     for domain, task in tasks:
         entry = suite.SCENARIOS[(domain, task)]

@@ -19,6 +19,8 @@ def register(subparsers) -> None:
                    help="what the network sees: the preset's choice, the whole fisheye, or its forward crop")
     p.add_argument("--no-augment", action="store_true", help="no brightness/shift augmentation")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again in a RUN that already holds a run (its checkpoints and metrics are replaced)")
     p.add_argument("--label-lead-frames", type=int, default=0, metavar="K",
                    help="delay-aware targets: a window learns the expert's label K frames after its last frame "
                         "(1 frame = 40 ms, about the paper car's camera-to-wheel delay); default 0")
@@ -27,28 +29,56 @@ def register(subparsers) -> None:
     p.set_defaults(func=_main)
 
 
+# What a finished or interrupted run leaves in RUN; --overwrite removes them before starting again.
+RUN_FILES = ("checkpoint.pt", "best.pt", "metrics.json", "loss.png")
+
+
 def _main(args) -> int:
     import dataclasses
     import json
+    from pathlib import Path
 
-    from rc_testbed.policy.config import TrainConfig, preset
-    from rc_testbed.policy.train import train
+    from rc_testbed.cli import validate
+    from rc_testbed.errors import ArgumentError
+
+    validate.int_range("--epochs", args.epochs, 1, 100_000)
+    validate.int_range("--batch-size", args.batch_size, 1, 65_536)
+    if args.lr is not None:
+        validate.positive("--lr", args.lr, high=10.0)
+    validate.seed("--seed", args.seed)
+    validate.int_range("--label-lead-frames", args.label_lead_frames, 0, 25)
+    validate.device("--device", args.device)
+    if args.resume and args.overwrite:
+        raise ArgumentError("--resume and --overwrite contradict each other: --resume continues the run in "
+                            f"{args.out}, --overwrite starts it again; pass one")
+    out = validate.output_dir("--out", args.out)
+    held = [name for name in ("checkpoint.pt", "best.pt") if (out / name).exists()]
+    if held and not (args.resume or args.overwrite):
+        raise ArgumentError(f"--out {out} already holds a training run ({', '.join(held)}): pass --resume to "
+                            "continue it, or --overwrite to start again")
+
     from rc_testbed.data.view import FORWARD_CROP, FULL_FRAME
+    from rc_testbed.policy.config import PolicyConfig, TrainConfig, preset
+    from rc_testbed.policy.train import train
 
     policy = preset(args.arch, args.preset)
     if args.init is not None:
-        from rc_testbed.policy.checkpoint import load_checkpoint
-        from rc_testbed.policy.config import PolicyConfig
-
-        policy = PolicyConfig.from_dict(load_checkpoint(args.init)["config"])
+        saved = validate.policy_checkpoint("--init", args.init)
+        policy = PolicyConfig.from_dict(saved["config"])
         if policy.arch != args.arch:
-            raise SystemExit(f"--init {args.init} holds a {policy.arch}, not the requested --arch {args.arch}")
+            raise ArgumentError(f"--init {args.init} holds a {policy.arch}, not the requested --arch {args.arch}")
     if args.view != "preset":
         policy = dataclasses.replace(policy, crop=FULL_FRAME if args.view == "full" else FORWARD_CROP)
-    config = TrainConfig(policy=policy, epochs=args.epochs, batch_size=args.batch_size,
-                         augment=not args.no_augment, seed=args.seed,
-                         lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init,
-                         label_lead_frames=args.label_lead_frames)
+    config = validate.build(TrainConfig, policy=policy, epochs=args.epochs, batch_size=args.batch_size,
+                            augment=not args.no_augment, seed=args.seed,
+                            lr=TrainConfig.lr if args.lr is None else args.lr, init_from=args.init,
+                            label_lead_frames=args.label_lead_frames)
+    if args.overwrite and held:
+        from rc_testbed.data import open_dataset
+
+        open_dataset(args.data, load_images=False)  # a missing or empty --data must not cost the old run
+        for name in RUN_FILES:
+            Path(out, name).unlink(missing_ok=True)
     m = train(config, args.data, args.out, device=args.device, resume=args.resume)
     print(json.dumps({k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_checkpoint", "val_episodes")}))
     return 0

@@ -33,6 +33,10 @@ class CollectConfig:
     interface: str = "paper"  # the cars' vehicle interface (world/interface.py), the expert's too
     latency_ms: float | None = None  # None: the profile's own mean camera-to-wheel delay
     task_kwargs: dict = field(default_factory=dict)  # further suite keywords for every episode, applied last
+    # DART-style noise (std of the executed steering; throttle gets half) on the ego's every
+    # demonstration except the recovery sessions, which perturb already: the paper's human
+    # demonstrations were never noise-free. 0: the expert's clean commands.
+    demo_noise_std: float = 0.0
     slower_speed_ratio: tuple[float, float] = (0.5, 0.8)  # moving leader: fraction of the ego's speed
     reference_speed_mps: float = 5.0  # ego cruise speed the ratio refers to
     recovery_drive_time_s: tuple[float, float] = (0.3, 1.0)  # lane keeping between swerves (~24 % gated)
@@ -40,6 +44,8 @@ class CollectConfig:
     def __post_init__(self):
         if isinstance(self.randomization, list):  # from JSON
             object.__setattr__(self, "randomization", tuple(self.randomization))
+        if not 0 <= self.demo_noise_std <= 1:
+            raise ValueError(f"demo_noise_std must be in [0, 1], got {self.demo_noise_std}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -86,6 +92,13 @@ def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig, clean: 
     clean: the ego's expert without oscillation or noise (a lane keeper for recovery
     and DART sessions), as DAgger's labeller.
     """
+    drivers = _experts(item, spec, env, config, clean)
+    if config.demo_noise_std > 0 and not clean and item.kind not in ("recovery", "dart"):
+        drivers[0] = DART(drivers[0], config.demo_noise_std, 0.5 * config.demo_noise_std, keep_mode=True)
+    return drivers
+
+
+def _experts(item: PlanItem, spec: dict, env, config: CollectConfig, clean: bool) -> list:
     track = env.physics.track
     lane = env.task.ego_lane
     if clean and item.kind in ("recovery", "dart", "laps"):

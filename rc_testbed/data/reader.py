@@ -147,6 +147,8 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
     load_images: False skips the image columns (fast, for summaries).
     """
     root = Path(dataset_dir)
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"{root} is a file, not a dataset folder (one made by `rc-testbed collect --out DIR`)")
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
     meta = read_meta(root)

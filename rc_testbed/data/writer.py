@@ -53,10 +53,31 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def _umask() -> int:
+    """The process umask, read without changing it (Linux: /proc/self/status) where possible."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    # Elsewhere the only way is to set it and put it back (a brief window for other threads).
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _new_file_mode() -> int:
+    """The mode open() gives a new file (0644 under umask 022); mkstemp's temporaries are 0600."""
+    return 0o666 & ~_umask()
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX + path.name + ".")
     try:
         with os.fdopen(fd, "w") as f:
+            os.fchmod(f.fileno(), _new_file_mode())
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
@@ -225,9 +246,12 @@ def write_episode(dataset_dir, index: int, cars: list[dict[str, np.ndarray]],
         raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
     final.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(dir=final.parent, prefix=f"{TMP_PREFIX}{final.name}.")
-    os.close(fd)
     tmp = Path(tmp_name)
     try:
+        try:
+            os.fchmod(fd, _new_file_mode())  # h5py reopens it with "w", which keeps the mode
+        finally:
+            os.close(fd)
         _write_file(tmp, index, cars, state, attrs)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())

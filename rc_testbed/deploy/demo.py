@@ -166,6 +166,12 @@ def _report(config, shares, metrics, evaluations, timings) -> str:
         "",
         "## Closed loop at 25 Hz (Table II form, held-out seeds)",
         "",
+        "Every car drives through the paper car's vehicle interface (the default of every task, collection and "
+        "evaluation: about 38 ms from the frame to the wheels, a 50 Hz PWM train, a slew-limited servo, a hobby "
+        "ESC; `assets/rc_car/README.md`), and the dataset was recorded with domain randomisation on. For delays "
+        "0-100 ms, each randomisation group and a moving car: `rc-testbed evaluate --protocol robustness --quick "
+        "--policy POLICY --out ROB`.",
+        "",
         markdown_table(list(evaluations.values())),
     ]
     for (task, name), result in evaluations.items():

@@ -27,12 +27,13 @@ from rc_testbed.collect.plan import MAX_COLLECTION_SEED
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
 from rc_testbed.deploy.policies import load_policy
+from rc_testbed.world.interface import get_profile
 
 RESULTS_SCHEMA_VERSION = 1
 RESULT_KEYS = (
     "schema_version", "task", "policy", "trials", "successful_overtakes", "successes", "collisions",
     "off_track", "top_speed_kmh", "lane_departures", "mean_abs_cross_track_m", "laps", "lap_times_s",
-    "status_counts", "per_trial", "timing", "config",
+    "status_counts", "per_trial", "timing", "config", "vehicle_interface",
 )
 # The paper's Table II (20 autonomous laps each).
 PAPER_TABLE_II = {
@@ -51,6 +52,7 @@ class EvalConfig:
     trial_seconds: float = 12.0
     interface: str = "paper"  # vehicle-interface profile (world/interface.py PROFILES)
     latency_ms: float | None = None  # None: the profile's own mean camera-to-wheel delay
+    compute_ms: float | None = None  # policy compute time in the chain; None: the profile's (12 ms)
     task_kwargs: dict = field(default_factory=dict)  # further suite keywords, applied last
     realtime: bool = False
     video_trial: int | None = 0  # which trial gets an MP4 (None: none)
@@ -60,8 +62,10 @@ class EvalConfig:
     def __post_init__(self):
         if self.trials < 1:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
-        if self.latency_ms is not None and not (np.isfinite(self.latency_ms) and self.latency_ms >= 0):
-            raise ValueError(f"latency_ms must be a finite number >= 0, got {self.latency_ms}")
+        for name in ("latency_ms", "compute_ms"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -76,6 +80,11 @@ def trial_seed(seed: int, trial: int) -> int:
 def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
     kind = suite.SCENARIOS[("track", config.task)]["kind"]
     kwargs = {"pixels": needs_pixels, "interface": config.interface}
+    if config.compute_ms is not None:
+        base = get_profile(config.interface)
+        compute_s = config.compute_ms / 1000.0
+        kwargs["interface"] = {"base": config.interface, "compute_s": compute_s,
+                               "compute_jitter_s": min(base.compute_jitter_s, compute_s)}
     if config.latency_ms is not None:
         kwargs["latency_s"] = config.latency_ms / 1000.0
     if kind == "overtake":
@@ -118,6 +127,10 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     traces = [trace for _, trace, _, _ in outcomes]
     track, name = outcomes[-1][2], outcomes[-1][3]
     results = aggregate(rows, config, name, is_overtake, timing_summary(traces))
+    # The resolved chain (profile, delay override, compute time) the trials drove through, before
+    # any per-episode randomisation of it.
+    nominal = suite.make_config("track", config.task, task_kwargs(config, needs_pixels=False)).common.interface
+    results["vehicle_interface"] = {**nominal.to_dict(), "mean_delay_ms": 1000 * nominal.mean_delay_s()}
     (out_dir / "results.json").write_text(json.dumps(results, indent=2))
     (out_dir / "table.md").write_text(markdown_table([results]))
     from rc_testbed.deploy.plots import plot_trajectories
@@ -205,3 +218,17 @@ def markdown_table(results: list[dict]) -> str:
             f"| {r['laps']:.1f} | {statuses} | {paper_text} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def measured_compute_ms(policy, image_size: int = 160, calls: int = 30) -> float:
+    """Median wall time (ms) of one `act` of a camera policy on this machine, on a synthetic frame."""
+    import time
+
+    frame = np.random.default_rng(0).integers(0, 255, (image_size, image_size, 3), dtype=np.uint8)
+    policy.reset()
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        policy.act({"fisheye": frame}, None)
+        times.append(1000 * (time.perf_counter() - start))
+    return float(np.median(times[5:]))  # the first calls warm caches up

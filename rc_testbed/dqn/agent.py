@@ -182,10 +182,23 @@ class DQNAgent:
 
     @classmethod
     def load(cls, path) -> "DQNAgent":
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-        agent = cls(DQNConfig.from_dict(payload["config"]))
-        agent.online.load_state_dict(payload["online"])
-        agent.target.load_state_dict(payload["target"])
-        agent.optimizer.load_state_dict(payload["optimizer"])
+        """An agent from `save`'s file; CheckpointMismatch (one line) for any other file."""
+        from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT, CheckpointMismatch, read_torch_file
+
+        payload = read_torch_file(path, "a DQN checkpoint")
+        keys = {"online", "target", "optimizer", "config", "updates"}
+        if not isinstance(payload, dict) or not keys <= set(payload):
+            if isinstance(payload, dict) and payload.get("format") == POLICY_FORMAT:
+                raise CheckpointMismatch(f"{path} is a driving-policy checkpoint (from `rc-testbed train`), not a "
+                                         "DQN one: give a checkpoint written by `rc-testbed dqn train`")
+            raise CheckpointMismatch(f"{path} is not a DQN checkpoint (from `rc-testbed dqn train`)")
+        try:
+            agent = cls(DQNConfig.from_dict(payload["config"]))
+            agent.online.load_state_dict(payload["online"])
+            agent.target.load_state_dict(payload["target"])
+            agent.optimizer.load_state_dict(payload["optimizer"])
+        except (TypeError, ValueError, KeyError, RuntimeError) as err:
+            detail = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+            raise CheckpointMismatch(f"{path} holds a DQN checkpoint this version cannot load ({detail})") from err
         agent.updates = int(payload["updates"])
         return agent

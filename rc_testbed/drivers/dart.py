@@ -15,10 +15,14 @@ class DART:
 
     mode = "dart"
 
-    def __init__(self, expert: Driver, noise_std_steering: float = 0.1, noise_std_throttle: float = 0.05):
+    def __init__(self, expert: Driver, noise_std_steering: float = 0.1, noise_std_throttle: float = 0.05,
+                 keep_mode: bool = False):
         if noise_std_steering < 0 or noise_std_throttle < 0:
             raise ValueError("noise standard deviations must be >= 0")
         self.expert = expert
+        # keep_mode: label frames with what the expert was doing (overtake, lap), not "dart",
+        # when the noise rides on every demonstration rather than forming a session kind.
+        self.keep_mode = keep_mode
         self.noise_std = np.array([noise_std_steering, noise_std_throttle])
         self.reset(np.random.default_rng(0))
 
@@ -31,4 +35,5 @@ class DART:
         out = self.expert.act(ego, others, time_s)
         noise = self._rng.normal(0.0, 1.0, 2) * self.noise_std
         return DriverOutput(clip_unit(out.label_steering + noise[0]), clip_unit(out.label_throttle + noise[1]),
-                            out.label_steering, out.label_throttle, True, self.mode, out.phase)
+                            out.label_steering, out.label_throttle, out.gate if self.keep_mode else True,
+                            out.mode if self.keep_mode else self.mode, out.phase)

@@ -15,14 +15,15 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
+from rc_testbed.errors import RCTestbedError
 from rc_testbed.policy.config import PolicyConfig
 from rc_testbed.policy.models import build
 
 FORMAT = "rc_testbed.policy/1"
 
 
-class CheckpointMismatch(ValueError):
-    """A checkpoint does not fit the network it is loaded into."""
+class CheckpointMismatch(RCTestbedError, ValueError):
+    """A checkpoint does not fit the network it is loaded into, or the file is no checkpoint at all."""
 
 
 def describe(config: PolicyConfig) -> str:
@@ -50,15 +51,40 @@ def atomic_torch_save(payload, path: str | Path) -> None:
     """torch.save to a temporary file, then rename: a crash mid-save never leaves half a file."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    try:
+        torch.save(payload, tmp)  # a plain open(): the file gets the user's umask (0644 under 022)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def read_torch_file(path: str | Path, what: str = "a checkpoint"):
+    """torch.load(path, weights_only=True) on the CPU; CheckpointMismatch when the file is not one.
+
+    A text file, an empty or truncated file, or an arbitrary pickle makes torch raise
+    anything from KeyError to IndexError ("pop from empty list"); all of them become one
+    CheckpointMismatch that says the file is not `what`. A missing file stays FileNotFoundError.
+    """
+    try:
+        return torch.load(Path(path), map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except OSError as err:
+        raise CheckpointMismatch(f"{path} cannot be read as {what}: {err.strerror or err}") from err
+    except Exception as err:  # noqa: BLE001 - torch/pickle raise many types for a file that is no checkpoint
+        detail = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        raise CheckpointMismatch(f"{path} is not {what}: torch.load cannot read it "
+                                 f"({type(err).__name__}: {detail})") from err
 
 
 def load_checkpoint(path: str | Path) -> dict:
     """The checkpoint dict (tensors on the CPU), read with weights_only=True."""
-    ckpt = torch.load(Path(path), map_location="cpu", weights_only=True)
+    ckpt = read_torch_file(path, "an rc_testbed policy checkpoint")
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        raise CheckpointMismatch(f"{path} is not an rc_testbed policy checkpoint (format {FORMAT})")
+        kind = (" (it is a DQN agent from `rc-testbed dqn train`)"
+                if isinstance(ckpt, dict) and {"online", "target"} <= set(ckpt) else "")
+        raise CheckpointMismatch(f"{path} is not an rc_testbed policy checkpoint (format {FORMAT}){kind}")
     return ckpt
 
 

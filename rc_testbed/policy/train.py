@@ -28,6 +28,7 @@ import torch
 from tqdm import tqdm
 
 from rc_testbed.data.view import FULL_FRAME, validate_crop
+from rc_testbed.errors import ConfigError, DeviceUnavailable
 from rc_testbed.policy.checkpoint import CheckpointMismatch, load_checkpoint, load_weights, save_checkpoint
 from rc_testbed.policy.config import PolicyConfig, TrainConfig
 from rc_testbed.policy.loader import GateViolation, WindowLoader
@@ -35,11 +36,26 @@ from rc_testbed.policy.metrics import regression_report
 from rc_testbed.policy.models import build, policy_loss
 
 
+def config_difference(saved: dict, now: dict, prefix: str = "", limit: int = 4) -> str:
+    """The settings that differ between two config dicts, e.g. "epochs 10 -> 20, policy.hidden 64 -> 32"."""
+    diffs = []
+    for key in sorted(set(saved) | set(now)):
+        a, b = saved.get(key), now.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            inner = config_difference(a, b, f"{prefix}{key}.", limit=limit)
+            diffs += [inner] if inner else []
+        elif a != b:
+            diffs.append(f"{prefix}{key} {a!r} -> {b!r}")
+    shown = ", ".join(diffs[:limit])
+    return shown + (f" and {len(diffs) - limit} more" if len(diffs) > limit else "")
+
+
 def resolve_device(device: str = "auto") -> torch.device:
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError("--device cuda requested but torch sees no CUDA device")
+        raise DeviceUnavailable("--device cuda: torch sees no CUDA device (torch.cuda.is_available() is False); "
+                                "use --device cpu, or --device auto to take a GPU when there is one")
     return torch.device(device)
 
 
@@ -55,7 +71,8 @@ def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int],
 
     episodes = sorted(int(e) for e in episodes)
     if len(episodes) < 2:
-        raise ValueError(f"need at least 2 episodes to hold one out for validation, got {len(episodes)}")
+        raise ConfigError(f"need at least 2 episodes to hold one out for validation, got {len(episodes)}; "
+                          "record more (rc-testbed collect --episodes N)")
     groups: dict[int, list[int]] = {}
     for e in episodes:
         groups.setdefault(episode_source(e), []).append(e)
@@ -78,11 +95,11 @@ def load_data(data, input_size: int, crop=FULL_FRAME):
         from rc_testbed.data import open_dataset
         return open_dataset(data, image_size=input_size, crop=crop)
     if data.images.shape[1:3] != (input_size, input_size):
-        raise ValueError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
+        raise ConfigError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
                          "open it with image_size=input_size")
     loaded, wanted = validate_crop(data.crop), validate_crop(crop)
     if loaded != wanted:
-        raise ValueError(f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
+        raise ConfigError(f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
                          "open it with crop=the policy's crop")
     return data
 
@@ -162,8 +179,9 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     if resume and (out / "checkpoint.pt").exists():
         ckpt = load_checkpoint(out / "checkpoint.pt")
         if ckpt["train_config"] != config.to_dict():
-            raise ValueError(f"--resume: {out / 'checkpoint.pt'} was made with another config:\n"
-                             f"  saved {ckpt['train_config']}\n  now   {config.to_dict()}")
+            raise ConfigError(f"--resume: {out / 'checkpoint.pt'} was made with another config "
+                              f"({config_difference(ckpt['train_config'], config.to_dict())}); resume with the "
+                              "saved settings, or pass --overwrite to start again")
         load_weights(model, ckpt, source=str(out / "checkpoint.pt"))
         opt.load_state_dict(ckpt["optimizer"])
         start_epoch, best_val, history = ckpt["epoch"], ckpt["extra"]["best_val"], ckpt["extra"]["history"]

@@ -54,6 +54,8 @@ class InterfaceProfile:
     esc_neutral_band: float = 0.05  # |throttle| below this is neutral to the ESC
 
     def __post_init__(self):
+        if self.servo_slew_rad_s is None:  # JSON has no infinity: null stands for an instant servo
+            object.__setattr__(self, "servo_slew_rad_s", math.inf)
         for field in ("camera_fps", "readout_s", "compute_s", "compute_jitter_s", "transport_s", "pwm_hz"):
             value = getattr(self, field)
             if not (math.isfinite(value) and value >= 0):
@@ -105,7 +107,11 @@ class InterfaceProfile:
         return dataclasses.replace(profile, servo_slew_rad_s=self.servo_slew_rad_s * slew_scale)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """Plain JSON values (an instant servo's infinite rate is null)."""
+        d = asdict(self)
+        if math.isinf(d["servo_slew_rad_s"]):
+            d["servo_slew_rad_s"] = None
+        return d
 
 
 # The OP-CAS car: 80 FPS camera, a Jetson TX2, a 50 Hz hobby servo and ESC (README of assets/rc_car).
