@@ -146,6 +146,29 @@ def test_domain_randomisation_changes_physics_from_the_episode_seed():
     assert plain.physics.fleet.drive[0].motor_gain == 1.0
 
 
+def test_randomisation_groups_perturb_only_their_own_parameters():
+    def episode(randomization):
+        env = suite.load("track", "lane_keep", task_kwargs={"random": 5, "randomization": randomization})
+        env.reset()
+        m, task = env.physics.model, env.task
+        return {"friction": m.geom_friction[:, 0].copy(), "light": m.light_diffuse.copy(),
+                "cam": m.cam_pos.copy(), "gain": env.physics.fleet.drive[0].motor_gain,
+                "delay": task.interface_profile.mean_delay_s(), "draws": task.randomization_draws}
+
+    nominal, everything = episode(False), episode(True)
+    camera, actuators = episode("camera"), episode(["actuators"])
+    np.testing.assert_array_equal(camera["friction"], nominal["friction"])
+    np.testing.assert_array_equal(camera["light"], nominal["light"])
+    assert not np.allclose(camera["cam"], nominal["cam"]) and camera["gain"] == 1.0
+    # A group alone draws what it would draw with every group on: the same seed, the same values.
+    np.testing.assert_array_equal(camera["cam"], everything["cam"])
+    assert actuators["gain"] == everything["gain"] != 1.0
+    assert actuators["delay"] == everything["delay"] != nominal["delay"]
+    np.testing.assert_array_equal(actuators["friction"], nominal["friction"])
+    with pytest.raises(ValueError, match="groups are"):
+        suite.load("track", "lane_keep", task_kwargs={"randomization": "weather"})
+
+
 @pytest.mark.render
 def test_pixels_observation_is_a_fisheye_image():
     env = suite.load("track", "overtake_straight", task_kwargs={"random": 0, "pixels": True})
