@@ -55,3 +55,12 @@ def test_every_command_defaults_to_the_paper_vehicle_interface():
     assert EvalConfig().interface == "paper"
     # DAgger drives under the dataset's own interface unless told otherwise.
     assert parser.parse_args(["dagger", "--data", "d", "--policy", "p"]).profile is None
+
+
+def test_the_demo_collects_and_evaluates_under_the_paper_interface():
+    from rc_testbed.deploy.demo import DemoConfig, demo_collect_config, demo_eval_config
+
+    collect = demo_collect_config(DemoConfig())
+    assert collect.interface == "paper" and collect.randomization is True and collect.latency_ms is None
+    evaluation = demo_eval_config(DemoConfig(), "overtake_corner")
+    assert evaluation.interface == "paper" and evaluation.latency_ms is None

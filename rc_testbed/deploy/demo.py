@@ -57,10 +57,9 @@ class DemoConfig:
 def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     from rc_testbed.collect.dagger import DaggerConfig, dagger_round
     from rc_testbed.paths import SHIPPED_POLICY
-    from rc_testbed.collect.episode import CollectConfig
     from rc_testbed.collect.runner import collect, composition
     from rc_testbed.data import open_dataset
-    from rc_testbed.deploy.evaluate import EvalConfig, evaluate
+    from rc_testbed.deploy.evaluate import evaluate
     from rc_testbed.policy.config import TrainConfig
     from rc_testbed.policy.train import train
 
@@ -71,7 +70,7 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
 
     start = time.perf_counter()
     log(f"[1/5] collecting {config.episodes} episodes x {config.episode_seconds:.0f} s with {config.workers} workers")
-    collect_config = CollectConfig(episodes=config.episodes, episode_seconds=config.episode_seconds, seed=config.seed)
+    collect_config = demo_collect_config(config)
     collect(out / "dataset", collect_config, workers=config.workers, progress=True)
     timings["collect_s"] = time.perf_counter() - start
 
@@ -112,15 +111,28 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
             if (folder / "results.json").exists():
                 evaluations[(task, name)] = json.loads((folder / "results.json").read_text())
                 continue
-            eval_config = EvalConfig(task=task, trials=config.trials, seed=config.seed,
-                                     video_trial=0 if name == final else None, device="cpu",
-                                     workers=config.workers)
+            eval_config = demo_eval_config(config, task, video=name == final)
             evaluations[(task, name)] = evaluate(str(policy), eval_config, folder, progress=True)
     timings["evaluate_s"] = time.perf_counter() - start
 
     report = out / "report.md"
     report.write_text(_report(config, shares, metrics, evaluations, timings))
     return report
+
+
+def demo_collect_config(config: DemoConfig):
+    """The demo's collection: the library's defaults (the paper car's interface, randomisation on)."""
+    from rc_testbed.collect.episode import CollectConfig
+
+    return CollectConfig(episodes=config.episodes, episode_seconds=config.episode_seconds, seed=config.seed)
+
+
+def demo_eval_config(config: DemoConfig, task: str, video: bool = False):
+    """One of the demo's evaluations: the library's defaults (the paper car's interface)."""
+    from rc_testbed.deploy.evaluate import EvalConfig
+
+    return EvalConfig(task=task, trials=config.trials, seed=config.seed, video_trial=0 if video else None,
+                      device="cpu", workers=config.workers)
 
 
 def _table1_row(name: str, metrics: dict) -> str:
