@@ -17,7 +17,8 @@
 # PLAN=no_recovery tools/train_shipped_policy.sh runs/norec runs the same pipeline
 # without the recovery sessions: the ablation in the README's closed-loop section.
 # LEAD=1 trains each window on the label one 40 ms frame later (delay-aware targets
-# derived from the stored columns, the alternative to the expert's own compensation).
+# derived from the stored columns; on top of the expert's own compensation it aims
+# about 78 ms ahead: the ablation of over-compensation).
 set -euo pipefail
 W=${1:-runs/shipped}
 RC=${RC:-rc-testbed}

@@ -53,9 +53,13 @@ def _main(args) -> int:
         return _robustness(args, device)
     from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
 
+    from rc_testbed.deploy.evaluate import task_kwargs as trial_task_kwargs
+
     task_kwargs = parse_task_kwargs(args.task_kwargs)
-    delay_s = latency_s(args.latency_ms)
-    suite.make_config("track", args.task, {**task_kwargs, "interface": args.profile, "latency_s": delay_s})
+    latency_s(args.latency_ms)
+    if args.latency_ms is not None and args.compute_ms is not None:
+        raise RCTestbedError("--latency-ms rescales every delay part, the compute time too: give --compute-ms or "
+                             "--latency-ms, not both")
     config = EvalConfig(
         compute_ms=_compute_ms(args, device),
         task=args.task,
@@ -70,6 +74,8 @@ def _main(args) -> int:
         device=device,
         workers=args.workers,
     )
+    # The very keywords the trials will run with, checked before any trial starts.
+    suite.make_config("track", args.task, trial_task_kwargs(config, needs_pixels=False))
     results = evaluate(args.policy, config, args.out, progress=not args.no_progress)
     print(markdown_table([results]))
     timing = results["timing"]
@@ -83,9 +89,9 @@ def _main(args) -> int:
 def _robustness(args, device: str) -> int:
     from rc_testbed.deploy.robustness import RobustnessConfig, run_robustness
 
-    if args.task_kwargs or args.latency_ms is not None:
-        raise RCTestbedError("--task-kwargs and --latency-ms set one condition; the robustness protocol runs its "
-                             "own matrix (drop them, or use --protocol single)")
+    if args.task_kwargs or args.latency_ms is not None or args.compute_ms is not None or args.profile != "paper":
+        raise RCTestbedError("--task-kwargs, --latency-ms, --compute-ms and --profile set one condition; the "
+                             "robustness protocol runs its own matrix (drop them, or use --protocol single)")
     config = RobustnessConfig(trials=args.trials or (10 if args.quick else 20), seed=args.seed, quick=args.quick,
                               workers=args.workers, device=device, include_expert=not args.no_expert,
                               trial_seconds=args.trial_seconds)

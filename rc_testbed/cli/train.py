@@ -23,7 +23,8 @@ def register(subparsers) -> None:
                    help="start again in a RUN that already holds a run (its checkpoints and metrics are replaced)")
     p.add_argument("--label-lead-frames", type=int, default=0, metavar="K",
                    help="delay-aware targets: a window learns the expert's label K frames after its last frame "
-                        "(1 frame = 40 ms, about the paper car's camera-to-wheel delay); default 0")
+                        "(1 frame = 40 ms). For datasets recorded under --profile ideal; a dataset recorded with a "
+                        "delay has compensated labels already (keep the default 0)")
     p.add_argument("--init", metavar="CKPT", default=None,
                    help="start from this checkpoint's weights and network settings (fine-tuning, e.g. after `rc-testbed dagger`)")
     p.set_defaults(func=_main)

@@ -98,17 +98,22 @@ class PixelLearner:
         return float(steering), float(throttle)
 
 
-def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig):
-    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
-    seed = episode_seed(collect_config.seed, index)
-    rng = np.random.default_rng(seed)
+def round_collect_config(collect_config: CollectConfig, config: DaggerConfig) -> CollectConfig:
+    """The collection settings a round's episodes run with: the dataset's, then the round's overrides."""
     overrides = {"episode_seconds": config.episode_seconds,
                  "task_kwargs": {**collect_config.task_kwargs, **config.task_kwargs}}
     if config.interface is not None:
         overrides.update(interface=config.interface, latency_ms=config.latency_ms)
     elif config.latency_ms is not None:
         overrides.update(latency_ms=config.latency_ms)
-    episode_config = CollectConfig(**{**collect_config.to_dict(), **overrides})
+    return CollectConfig(**{**collect_config.to_dict(), **overrides})
+
+
+def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig):
+    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
+    seed = episode_seed(collect_config.seed, index)
+    rng = np.random.default_rng(seed)
+    episode_config = round_collect_config(collect_config, config)
     kwargs, spec = scenario(item, episode_config, rng)
     env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
     try:
@@ -149,7 +154,15 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
     from rc_testbed.policy.checkpoint import load_checkpoint
 
     meta = init_dataset(root, {})  # reopen: checks the schema version, removes stale temporaries
-    collect_config = CollectConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()})
+    stored = dict(meta["config"])
+    # Datasets from before the vehicle interface were recorded without one: their rounds drive so too.
+    stored.setdefault("interface", "ideal")
+    collect_config = CollectConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()})
+    plan = get_plan(config.plan)
+    # A bad --task-kwargs fails here, before the round is written into dataset.json.
+    episode_config = round_collect_config(collect_config, config)
+    for task in sorted({item.task for item in plan}):
+        suite.make_config("track", task, {**episode_config.task_kwargs, **episode_config.interface_kwargs()})
     if collect_config.episodes > DAGGER_FIRST_INDEX:
         raise DatasetError(f"{root} was collected with {collect_config.episodes} episodes; DAgger rounds start at "
                            f"episode {DAGGER_FIRST_INDEX} and would mix with them")
@@ -163,7 +176,6 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
     rounds[config.round] = {**config.to_dict(), "learner_epoch": load_checkpoint(config.learner).get("epoch")}
     update_meta(root, "dagger_rounds", [rounds[r] for r in sorted(rounds)])
 
-    plan = get_plan(config.plan)
     order = schedule(plan, config.episodes)
     done = finished_episodes(root)
     jobs = [(str(root), collect_config, config, plan[order[k]], config.episode_index(k))

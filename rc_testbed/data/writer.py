@@ -73,7 +73,9 @@ def _new_file_mode() -> int:
     return 0o666 & ~_umask()
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write `text` to `path` all at once: a unique temporary, fsync, rename, the user's umask."""
+    path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX + path.name + ".")
     try:
         with os.fdopen(fd, "w") as f:
@@ -152,7 +154,7 @@ def init_dataset(dataset_dir, meta: dict) -> dict:
     stored["schema_version"] = schema.SCHEMA_VERSION
     stored.setdefault("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     stored.setdefault("frame_rate_hz", schema.FRAME_RATE_HZ)
-    _atomic_write_text(meta_path, json.dumps(stored, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(meta_path, json.dumps(stored, indent=2, sort_keys=True) + "\n")
     return stored
 
 
@@ -163,7 +165,7 @@ def update_meta(dataset_dir, key: str, value) -> dict:
     root = Path(dataset_dir)
     meta = read_meta(root)
     meta[key] = _jsonable(value)
-    _atomic_write_text(root / META_FILENAME, json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(root / META_FILENAME, json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return meta
 
 

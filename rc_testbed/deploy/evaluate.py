@@ -24,6 +24,7 @@ import numpy as np
 
 from rc_testbed import suite
 from rc_testbed.collect.plan import MAX_COLLECTION_SEED
+from rc_testbed.data.writer import write_text_atomic
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
 from rc_testbed.deploy.policies import load_policy
@@ -33,7 +34,7 @@ RESULTS_SCHEMA_VERSION = 1
 RESULT_KEYS = (
     "schema_version", "task", "policy", "trials", "successful_overtakes", "successes", "collisions",
     "off_track", "top_speed_kmh", "lane_departures", "mean_abs_cross_track_m", "laps", "lap_times_s",
-    "status_counts", "per_trial", "timing", "config", "vehicle_interface",
+    "status_counts", "per_trial", "timing", "config", "vehicle_interface", "policy_file",
 )
 # The paper's Table II (20 autonomous laps each).
 PAPER_TABLE_II = {
@@ -131,8 +132,10 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     # any per-episode randomisation of it.
     nominal = suite.make_config("track", config.task, task_kwargs(config, needs_pixels=False)).common.interface
     results["vehicle_interface"] = {**nominal.to_dict(), "mean_delay_ms": 1000 * nominal.mean_delay_s()}
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
-    (out_dir / "table.md").write_text(markdown_table([results]))
+    results["policy_file"] = policy_file_identity(policy_spec)
+    # Atomic: a run killed while writing leaves no half-written results for a resume to trip on.
+    write_text_atomic(out_dir / "table.md", markdown_table([results]))
+    write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
     from rc_testbed.deploy.plots import plot_trajectories
 
     plot_trajectories(track, [np.asarray(t.poses) for t in traces], [r["status"] for r in rows],
@@ -232,3 +235,13 @@ def measured_compute_ms(policy, image_size: int = 160, calls: int = 30) -> float
         policy.act({"fisheye": frame}, None)
         times.append(1000 * (time.perf_counter() - start))
     return float(np.median(times[5:]))  # the first calls warm caches up
+
+
+def policy_file_identity(policy_spec: str) -> dict | None:
+    """Path and SHA-256 of a checkpoint policy (None for the expert): a resume can tell a retrained file."""
+    import hashlib
+
+    path = Path(policy_spec)
+    if policy_spec == "expert" or not path.is_file():
+        return None
+    return {"path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}

@@ -22,7 +22,7 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate
+from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate, policy_file_identity
 from rc_testbed.deploy.stats import format_rate, wilson_interval
 
 CASES = ("overtake_straight", "overtake_corner", "lane_keep")
@@ -128,17 +128,21 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
             raise ValueError(f"{out_dir} holds a robustness run with other settings ({', '.join(diff)}); "
                              "use another --out or delete it")
     cells = robustness_matrix(config.quick)
+    identity = {spec: policy_file_identity(spec) for spec in policies}
     jobs, results = [], {}
     for spec in policies:
         for cell in cells:
             folder = out_dir / policy_label(spec) / cell.name.replace("/", "__")
             wanted = eval_config(cell, config)
             done = folder / "results.json"
-            if done.exists():  # check every cell first, so that a mismatch fails before hours of running
-                stored = json.loads(done.read_text())
+            stored = _read_results(done)
+            if stored is not None:  # check every cell first, so that a mismatch fails before hours of running
                 diff = differing_keys(stored.get("config", {}), wanted.to_dict(), RESUME_IGNORED_KEYS)
                 if diff:
                     raise ValueError(f"{done} was made with another evaluation config ({', '.join(diff)})")
+                if stored.get("policy_file") != identity[spec]:
+                    raise ValueError(f"{done} was made with another {spec} (its checkpoint's SHA-256 differs): "
+                                     "use another --out for the retrained policy")
                 results[(policy_label(spec), cell)] = stored
             else:
                 jobs.append((spec, cell, wanted, folder))
@@ -157,6 +161,14 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
     (out_dir / "robustness.md").write_text(markdown(rows, note))
     plot_delay_curves(rows, out_dir / "robustness.png")
     return report
+
+
+def _read_results(path: Path) -> dict | None:
+    """A finished cell's results, or None when there are none (or only an unreadable remnant to redo)."""
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
 
 
 def summarise(results_by_cell: dict) -> list[dict]:

@@ -152,10 +152,12 @@ class TrainConfig:
     init_from:     a checkpoint whose weights training starts from (fine-tuning, e.g.
                    on a dataset a DAgger round extended); its network must be
                    `policy` exactly. None: seeded random initialisation.
-    label_lead_frames: delay-aware targets: the window ending at frame i learns the
-                   expert's label of frame i + k (same segment, gated), the command
-                   for the state the camera-to-wheel delay will reach. The paper car's
-                   ~38 ms is about one 40 ms frame. 0: the label of frame i.
+    label_lead_frames: delay-aware targets from the stored columns: the window ending
+                   at frame i learns the expert's label of frame i + k (same segment,
+                   gated), the command for the state a delay of k frames will reach.
+                   For datasets recorded under the `ideal` interface, whose expert did
+                   not compensate a delay (about 1 for the paper car's ~38 ms). Datasets
+                   recorded with a delay hold compensated labels already: keep 0.
     """
 
     policy: PolicyConfig = field(default_factory=PolicyConfig)

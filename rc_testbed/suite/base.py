@@ -192,7 +192,8 @@ class RCTask(base.Task):
         random_chain = profile.camera_fps > 0 or profile.compute_jitter_s > 0 or profile.pwm_hz > 0
         rng = np.random.default_rng(self.random.randint(2**31 - 1) if random_chain else 0)
         physics.start_interfaces(profile, rng)
-        # The nominal delay, not this episode's randomised one: a driver knows its car, not the draw.
+        # The nominal delay, not this episode's randomised one: no cue tells a driver the draw. (The
+        # rollout over that horizon uses this episode's servo speed: the expert is privileged.)
         physics.compensation_horizon_s = self.common.interface.mean_delay_s()
 
     def action_spec(self, physics: RCPhysics):

@@ -101,6 +101,7 @@ class RCPhysics(dm_mujoco.Physics):
 
     def reset(self, keyframe_id=None) -> None:
         self._touched = set()
+        self.interfaces = []  # commands of a previous episode never reach this one
         super().reset(keyframe_id)
 
     @property
@@ -110,10 +111,6 @@ class RCPhysics(dm_mujoco.Physics):
     def set_drive_train(self, index: int, drive: DriveTrainConfig) -> None:
         """Per-car command mapping (domain randomisation changes trim and motor gain)."""
         self.fleet.drive[index] = drive
-
-    def apply_command(self, index: int, steering, throttle) -> tuple[float, float]:
-        """Validate, clip and apply a normalised command; returns the applied values."""
-        return self.fleet.apply(self.data.ptr, index, steering, throttle)
 
     def car_state(self, index: int) -> CarState:
         return self.fleet.state(self.data.ptr, index)

@@ -109,7 +109,7 @@ def randomize(physics, nominal: dict, rng: np.random.RandomState, config: Random
     if floor_material >= 0:
         tint = 1.0 + rng.uniform(-1, 1, 3) * config.floor_tint
         m.mat_rgba[floor_material, :3] = np.clip(nominal["mat_rgba"][floor_material, :3] * tint, 0, 1)
-    # Drawn last, so the draws above are those of the version before the interface existed.
+    # The vehicle interface's scales, drawn after the model's (whose values are those of v0).
     draws["delay_scale"] = rng.uniform(*config.delay_scale)
     draws["servo_slew_scale"] = rng.uniform(*config.servo_slew_scale)
     return draws

@@ -26,7 +26,9 @@ Ends: crashed, off_track (terminal, discount 0), lap_complete / overtake_complet
 Commands reach every car (the acting ones and the scripted ones) through the
 vehicle interface (`interface`, `latency_s`; world/interface.py): by default the
 paper car's camera-to-wheel chain, about 38 ms, a slew-limited servo and a hobby
-ESC. `interface="ideal"` is the v0 behaviour.
+ESC. `interface="ideal"` without randomisation is the v0 behaviour, bit for bit.
+With randomisation, v1 draws two more values (the interface's delay and servo
+scales) after the model's, so the cars start elsewhere than in v0.
 
 Version history
   v1 (0.2.0): the vehicle interface, default `paper`; scripted drivers act on the

@@ -38,6 +38,11 @@ import numpy as np
 from rc_testbed.world.commands import DriveTrainConfig, ackermann_angles, command_to_ctrl, validate_command
 
 
+# The steering servos' ctrlrange (rc_car.xml) caps a wheel's set-point rate at 100 rad/s; the
+# inner wheel turns up to ~1.3x the virtual angle, so faster finite servos would be clipped.
+MAX_FINITE_SLEW_RAD_S = 75.0
+
+
 @dataclass(frozen=True)
 class InterfaceProfile:
     """One camera-to-wheel chain. Times in seconds, rates in Hz or rad/s; 0 or inf turns a part off."""
@@ -62,8 +67,9 @@ class InterfaceProfile:
                 raise ValueError(f"interface {self.name!r}: {field} must be a finite number >= 0, got {value!r}")
         if self.compute_jitter_s > self.compute_s:
             raise ValueError(f"interface {self.name!r}: compute_jitter_s ({self.compute_jitter_s}) exceeds compute_s")
-        if not self.servo_slew_rad_s > 0:
-            raise ValueError(f"interface {self.name!r}: servo_slew_rad_s must be > 0 (inf: instant)")
+        if not (0 < self.servo_slew_rad_s <= MAX_FINITE_SLEW_RAD_S or math.isinf(self.servo_slew_rad_s)):
+            raise ValueError(f"interface {self.name!r}: servo_slew_rad_s must be in (0, {MAX_FINITE_SLEW_RAD_S}] "
+                             f"rad/s or inf (instant), got {self.servo_slew_rad_s}")
         if not 0 <= self.esc_neutral_band < 1:
             raise ValueError(f"interface {self.name!r}: esc_neutral_band must be in [0, 1)")
 
@@ -76,7 +82,10 @@ class InterfaceProfile:
         return 1.0 / self.pwm_hz if self.pwm_hz > 0 else 0.0
 
     def mean_delay_s(self) -> float:
-        """Mean camera-to-wheel delay (s): frame age + compute + transport + the wait for a PWM pulse."""
+        """Mean camera-to-wheel delay (s): frame age + compute + transport + the wait for a PWM pulse.
+
+        The simulator adds the wait for the next 2 ms physics step (1 ms on average) on top.
+        """
         frame_age = self.readout_s + 0.5 * self.frame_period_s
         return frame_age + self.compute_s + self.transport_s + 0.5 * self.pwm_period_s
 
