@@ -20,3 +20,15 @@ def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
     assert by_name["fisheye.cost_ratio"] == pytest.approx(by_name["fisheye.pinhole_fps"] / by_name["fisheye.one_mount_fps"])
     if "LP_NUM_THREADS=0" in out.stdout:  # llvmpipe: the child run with its own threads is there too
         assert by_name["fisheye.threaded.one_mount_fps"] > 0
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_suite_bench_measures_the_vehicle_interface_against_the_ideal_one():
+    out = subprocess.run([sys.executable, "-m", "rc_testbed", "bench", "--only", "suite", "--quick", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
+    paper = figures["suite.two_cars_paper_interface_steps_per_s"]
+    assert paper["value"] > 0 and "of the ideal interface's" in paper["note"]
+    assert figures["suite.closed_loop_cnn3d_paper_steps_per_s"]["value"] > 0
