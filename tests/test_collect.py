@@ -65,8 +65,11 @@ def test_collected_frames_carry_every_field_and_valid_labels(small_dataset):
 
 @pytest.mark.render
 @pytest.mark.slow
-def test_stored_simulator_state_re_renders_the_same_frame(small_dataset):
-    out, _, _ = small_dataset
+def test_stored_simulator_state_re_renders_the_same_frame(tmp_path):
+    # The nominal world: a randomised episode's light, floor and camera mount differ from it.
+    out = tmp_path / "ds"
+    collect(out, CollectConfig(plan="laps", episodes=1, episode_seconds=1.6, seed=3, randomization=False),
+            workers=1, progress=False)
     from rc_testbed.fisheye import FisheyeRenderer
     from rc_testbed.world.scene import SceneConfig, build_model
     from rc_testbed.world.track import TrackConfig

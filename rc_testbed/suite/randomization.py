@@ -99,16 +99,22 @@ def randomize(physics, nominal: dict, rng: np.random.RandomState, config: Random
         )
         physics.set_drive_train(car, drive)
         cam = m.camera(handles.fisheye_camera).id
-        m.cam_pos[cam] += rng.uniform(-1, 1, 3) * config.camera_shift_m
-        m.cam_quat[cam] = _pitch(m.cam_quat[cam], rng.uniform(-1, 1) * config.camera_tilt_rad)
-        draws[f"car{car}"] = {"mass_scale": scale, "motor_gain": drive.motor_gain, "trim": drive.steering_trim_rad}
+        shift = rng.uniform(-1, 1, 3) * config.camera_shift_m
+        tilt = rng.uniform(-1, 1) * config.camera_tilt_rad
+        m.cam_pos[cam] += shift
+        m.cam_quat[cam] = _pitch(m.cam_quat[cam], tilt)
+        draws[f"car{car}"] = {"mass_scale": scale, "motor_gain": drive.motor_gain, "trim": drive.steering_trim_rad,
+                              "camera_shift_m": shift.tolist(), "camera_tilt_rad": tilt}
 
-    m.light_diffuse[:] = nominal["light_diffuse"] * rng.uniform(*config.light_scale)
+    light = rng.uniform(*config.light_scale)
+    m.light_diffuse[:] = nominal["light_diffuse"] * light
+    draws["light_scale"] = light
     m.mat_rgba[:] = nominal["mat_rgba"]
     floor_material = m.geom_matid[m.geom(names.FLOOR_GEOM).id]
     if floor_material >= 0:
         tint = 1.0 + rng.uniform(-1, 1, 3) * config.floor_tint
         m.mat_rgba[floor_material, :3] = np.clip(nominal["mat_rgba"][floor_material, :3] * tint, 0, 1)
+        draws["floor_tint_factor"] = tint.tolist()
     # The vehicle interface's scales, drawn after the model's (whose values are those of v0).
     draws["delay_scale"] = rng.uniform(*config.delay_scale)
     draws["servo_slew_scale"] = rng.uniform(*config.servo_slew_scale)
