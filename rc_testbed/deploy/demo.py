@@ -40,7 +40,8 @@ class DemoConfig:
     dagger_episodes: int = 40
     dagger_episode_seconds: float = 8.0  # the approach, the pass, a few seconds of laps
     dagger_beta: float = 0.3
-    dagger_epochs: int = 3  # fine-tuning epochs on the aggregate, per round
+    # Two, not three: under the vehicle interface a fresh run with three took 15.8 min (DAgger step 355 s).
+    dagger_epochs: int = 2  # fine-tuning epochs on the aggregate, per round
     dagger_lr: float = 5e-4
     trials: int = 10
     # Also evaluate the shipped 3D-CNN (assets/policies), made by four DAgger rounds
