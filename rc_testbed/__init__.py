@@ -20,4 +20,30 @@ if _os.environ["MUJOCO_GL"] == "egl":
 # Export LP_NUM_THREADS before starting Python to choose otherwise.
 _os.environ.setdefault("LP_NUM_THREADS", "0")
 
+
+def _preload_triton_before_gl() -> None:
+    # PyTorch's CUDA wheels (what a plain `pip install torch` gives, GPU or not) bring
+    # triton, which carries its own LLVM. Where Mesa renders (llvmpipe links the system
+    # libLLVM), importing triton after the first GL context crashes the process
+    # (SIGSEGV inside `import triton`, which torch does on its first optimizer or
+    # compile). Importing it before any context is safe, so do that here, once, when
+    # triton is installed and a GL back end that may be Mesa's is chosen; it costs
+    # about 0.5 s of start-up and nothing on the CPU-only torch build (no triton).
+    # RC_TESTBED_PRELOAD_TRITON=0 turns it off.
+    if _os.environ.get("RC_TESTBED_PRELOAD_TRITON", "1") == "0":
+        return
+    if _os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
+        return
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is None:
+        return
+    try:
+        import triton  # noqa: F401
+    except Exception:  # a broken triton is torch's problem to report, not ours
+        pass
+
+
+_preload_triton_before_gl()
+
 __version__ = "0.2.0"

@@ -1,0 +1,1 @@
+"""Data package: the car's MJCF models and the shipped policy (installed as rc_testbed.assets)."""
