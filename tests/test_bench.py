@@ -17,8 +17,17 @@ def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
     by_name = {f["name"]: f["value"] for f in figures["figures"]}
     for name in ("fisheye.pinhole_fps", "fisheye.one_mount_fps", "fisheye.two_mounts_fps", "fisheye.cost_ratio"):
         assert by_name[name] > 0, name
-    assert by_name["fisheye.cost_ratio"] == pytest.approx(by_name["fisheye.pinhole_fps"] / by_name["fisheye.one_mount_fps"])
-    if "LP_NUM_THREADS=0" in out.stdout:  # llvmpipe: the child run with its own threads is there too
+    # Five cube faces and a remap cost more than one pinhole frame, and two mounts more than one:
+    # a bench that timed the wrong thing (or nothing) would not show it.
+    assert by_name["fisheye.cost_ratio"] > 1.0
+    assert by_name["fisheye.two_mounts_fps"] < by_name["fisheye.one_mount_fps"] < by_name["fisheye.pinhole_fps"]
+    probe = subprocess.run([sys.executable, "-c", "from rc_testbed.gl import backend_info; i = backend_info(); "
+                            "print(i.software and i.llvmpipe_threads.strip() == '0')"],
+                           capture_output=True, text=True, timeout=120)
+    # On llvmpipe under rc_testbed's LP_NUM_THREADS=0 the bench also runs a child with llvmpipe's
+    # own raster threads, the baseline of that default; on a GPU there is nothing to compare.
+    assert ("fisheye.threaded.one_mount_fps" in by_name) == (probe.stdout.strip() == "True"), probe.stdout
+    if "fisheye.threaded.one_mount_fps" in by_name:
         assert by_name["fisheye.threaded.one_mount_fps"] > 0
 
 

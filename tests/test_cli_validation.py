@@ -241,3 +241,34 @@ def test_episode_files_dataset_json_and_checkpoints_get_the_users_umask(tmp_path
     finally:
         os.umask(old)
     assert not list((tmp_path / "ds").rglob(".tmp-*"))
+
+
+def test_commands_that_do_not_resume_refuse_finished_output_unless_overwrite(tmp_path, capsys):
+    dqn_run = tmp_path / "dqn"
+    dqn_run.mkdir()
+    (dqn_run / "final.pt").write_text("a trained agent")
+    (dqn_run / "summary.json").write_text("{}")
+    _refused(capsys, ["dqn", "train", "--out", str(dqn_run), "--frames", "10"], "already holds a DQN run",
+             "final.pt", "--overwrite")
+    # --overwrite with a bad setting keeps the old run.
+    _refused(capsys, ["dqn", "train", "--out", str(dqn_run), "--frames", "10", "--overwrite", "--set", "nope=1"],
+             "nope")
+    assert (dqn_run / "final.pt").read_text() == "a trained agent"
+
+    evaluation = tmp_path / "eval"
+    evaluation.mkdir()
+    (evaluation / "results.json").write_text('{"finished": true}')
+    _refused(capsys, ["evaluate", "--policy", "expert", "--out", str(evaluation), "--trials", "1"],
+             "already holds an evaluation", "results.json", "--overwrite")
+    _refused(capsys, ["evaluate", "--policy", "expert", "--out", str(evaluation), "--trials", "1", "--overwrite",
+                      "--task-kwargs", '{"nope": 1}'], "nope")
+    assert json.loads((evaluation / "results.json").read_text()) == {"finished": True}
+
+    table = tmp_path / "table"
+    (table / "cnn3d").mkdir(parents=True)
+    (table / "cnn3d" / "best.pt").write_text("an hour of training")
+    data = make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=20, image_size=16, seed=3)
+    _refused(capsys, ["table1", "--data", str(data), "--out", str(table), "--epochs", "1"],
+             "already holds a Table I run", "cnn3d/best.pt", "--overwrite")
+    _refused(capsys, ["table1", "--data", str(tmp_path / "nope"), "--out", str(table), "--overwrite"], "nope")
+    assert (table / "cnn3d" / "best.pt").read_text() == "an hour of training"

@@ -1,6 +1,7 @@
 """Episode files: round trip, atomicity, resume, damaged files, summary and CLI."""
 
 import json
+import os
 
 import cv2
 import h5py
@@ -170,8 +171,10 @@ def test_init_dataset_refuses_other_schema_or_config(tmp_path):
     assert json.loads((tmp_path / "dataset.json").read_text()) == meta
     again = init_dataset(tmp_path, {"config": {"laps": 2}, "seed": 3})
     assert again["created"] == meta["created"]
-    with pytest.raises(DatasetError, match="config"):
+    with pytest.raises(DatasetError, match=r"other settings \(laps: 2 here, 3 asked\)"):
         init_dataset(tmp_path, {"config": {"laps": 3}, "seed": 3})
+    with pytest.raises(DatasetError, match="seed 3, not 4"):
+        init_dataset(tmp_path, {"config": {"laps": 2}, "seed": 4})
     meta["schema_version"] = 999
     (tmp_path / "dataset.json").write_text(json.dumps(meta))
     with pytest.raises(DatasetError, match="schema_version 999"):
@@ -230,3 +233,44 @@ def test_synthetic_images_encode_labels(tmp_path):
     brightness = ds.images.max(axis=(1, 2, 3)).astype(float)
     assert np.corrcoef(bar_x, ds.labels[:, 0])[0, 1] > 0.99
     assert np.corrcoef(brightness, ds.labels[:, 1])[0, 1] > 0.99
+
+
+def test_asking_for_more_episodes_grows_a_dataset_and_other_changes_name_their_keys(tmp_path):
+    init_dataset(tmp_path, {"config": {"episodes": 6, "task": {"speed": 1.0, "lanes": 2}}, "seed": 0})
+    grown = init_dataset(tmp_path, {"config": {"episodes": 8, "task": {"speed": 1.0, "lanes": 2}}, "seed": 0})
+    assert grown["config"]["episodes"] == 8
+    assert json.loads((tmp_path / "dataset.json").read_text())["config"]["episodes"] == 8
+    # Asking for fewer than were asked before records nothing new and shrinks nothing.
+    assert init_dataset(tmp_path, {"config": {"episodes": 4, "task": {"speed": 1.0, "lanes": 2}}, "seed": 0}
+                        )["config"]["episodes"] == 8
+    with pytest.raises(DatasetError, match=r"task\.speed: 1\.0 here, 0\.5 asked") as err:
+        init_dataset(tmp_path, {"config": {"episodes": 9, "task": {"speed": 0.5, "lanes": 2}}, "seed": 0})
+    listed = str(err.value).split("other settings (")[1].split(")")[0]
+    assert listed == "task.speed: 1.0 here, 0.5 asked"
+    assert json.loads((tmp_path / "dataset.json").read_text())["config"]["episodes"] == 8
+
+
+def test_a_second_writer_is_refused_with_the_holders_pid_and_a_dead_holder_leaves_no_lock(tmp_path):
+    import subprocess
+    import sys
+
+    from rc_testbed.data.lock import DatasetBusy, DatasetLock
+
+    with DatasetLock(tmp_path):
+        with pytest.raises(DatasetBusy, match=f"being written by process {os.getpid()}"):
+            DatasetLock(tmp_path).acquire()
+    with DatasetLock(tmp_path):  # released on exit
+        pass
+    # A holder killed with SIGKILL: the kernel drops its lock.
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from rc_testbed.data.lock import DatasetLock; "
+        f"DatasetLock({str(tmp_path)!r}).acquire(); print('held', flush=True); time.sleep(60)")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(DatasetBusy, match=f"process {holder.pid}"):
+            DatasetLock(tmp_path).acquire()
+    finally:
+        holder.kill()
+        holder.wait()
+    DatasetLock(tmp_path).acquire().release()

@@ -19,14 +19,20 @@
 # LEAD=1 trains each window on the label one 40 ms frame later (delay-aware targets
 # derived from the stored columns; on top of the expert's own compensation it aims
 # about 78 ms ahead: the ablation of over-compensation).
+# DEMO_NOISE=STD (default 0.1) perturbs the executed steering of every collected
+# demonstration but the recovery sessions, DART-style, with clean labels: the
+# ablation in the README showed it is what keeps a network on the lane at 80-100 ms.
+# DEMO_NOISE=0 gives the recipe of the 2026-12-15 network.
 set -euo pipefail
 W=${1:-runs/shipped}
 RC=${RC:-rc-testbed}
 PLAN=${PLAN:-paper}
 LEAD=${LEAD:-0}
+DEMO_NOISE=${DEMO_NOISE:-0.1}
 DS=$W/dataset
 
-$RC collect --out "$DS" --plan "$PLAN" --episodes 80 --episode-seconds 20 --workers 2 --no-progress
+$RC collect --out "$DS" --plan "$PLAN" --episodes 80 --episode-seconds 20 --workers 2 \
+    --demo-noise "$DEMO_NOISE" --no-progress
 $RC train --data "$DS" --arch cnn3d --out "$W/bc" --epochs 8 --label-lead-frames "$LEAD" --resume
 prev=$W/bc/best.pt
 # round  episodes  seconds  plan             fine-tuning epochs

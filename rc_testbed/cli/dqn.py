@@ -20,6 +20,7 @@ def register(subparsers) -> None:
     t.add_argument("--noise", type=float, default=0.0, help="rangefinder noise std (m)")
     t.add_argument("--set", nargs="*", default=[], metavar="KEY=JSON",
                    help="other DQNConfig fields, e.g. lr=1e-3 tau=0.005")
+    t.add_argument("--overwrite", action="store_true", help="replace a finished run in --out")
     t.set_defaults(func=_train)
 
     pl = sub.add_parser("play", help="drive a saved model; print distances, optionally write a video")
@@ -42,6 +43,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
+# What `dqn train` leaves in its folder; --overwrite removes them before training again.
+DQN_RUN_FILES = ("config.json", "summary.json", "*.csv", "*.pt", "*.png")
+
+
 def _train(args) -> int:
     from rc_testbed.errors import ArgumentError
 
@@ -52,7 +57,8 @@ def _train(args) -> int:
     validate.int_range("--envs", args.envs, 1, 256)
     validate.non_negative("--noise", args.noise, unit=" (m)")
     extra = _parse_set(args.set)
-    validate.output_dir("--out", args.out)
+    out = validate.output_dir("--out", args.out)
+    replaced = validate.refuse_finished_output("--out", out, DQN_RUN_FILES, "a DQN run", args.overwrite)
 
     import dataclasses
 
@@ -73,6 +79,8 @@ def _train(args) -> int:
                            task_kwargs=task_kwargs, **extra)
     except (TypeError, ValueError) as err:
         raise ArgumentError(f"--set: {err}") from None
+    for path in replaced:  # the settings are good: now the old run may go
+        path.unlink(missing_ok=True)
     summary = train(config, args.out)
     print(json.dumps(summary, indent=2))
     return 130 if summary["interrupted"] else 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rc_testbed.cli import validate
 from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
 from rc_testbed.errors import RCTestbedError
 
@@ -28,8 +29,14 @@ def register(subparsers) -> None:
     p.add_argument("--no-video", action="store_true")
     p.add_argument("--workers", type=int, default=1, help="processes running trials at once (one per core)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results already in --out (the robustness protocol resumes instead)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
+
+
+# What one (single-protocol) evaluation leaves in --out.
+RESULT_FILES = ("results.json", "table.md", "trajectories.png", "trial_*.mp4")
 
 
 def _main(args) -> int:
@@ -49,8 +56,10 @@ def _main(args) -> int:
         import torch
 
         device = "cuda" if torch.cuda.is_available() else "cpu"
+    out = validate.output_dir("--out", args.out)
     if args.protocol == "robustness":
         return _robustness(args, device)
+    replaced = validate.refuse_finished_output("--out", out, RESULT_FILES, "an evaluation", args.overwrite)
     from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
 
     from rc_testbed.deploy.evaluate import task_kwargs as trial_task_kwargs
@@ -76,6 +85,8 @@ def _main(args) -> int:
     )
     # The very keywords the trials will run with, checked before any trial starts.
     suite.make_config("track", args.task, trial_task_kwargs(config, needs_pixels=False))
+    for path in replaced:  # the settings are good: the old results may go
+        path.unlink(missing_ok=True)
     results = evaluate(args.policy, config, args.out, progress=not args.no_progress)
     print(markdown_table([results]))
     timing = results["timing"]

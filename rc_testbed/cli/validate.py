@@ -92,6 +92,27 @@ def output_dir(flag: str, path) -> Path:
     return p
 
 
+def finished_output(out: Path, patterns: tuple[str, ...]) -> list[Path]:
+    """Files in `out` matching any of the glob `patterns` (what a finished run of a command leaves)."""
+    if not out.is_dir():
+        return []
+    return sorted({path for pattern in patterns for path in out.glob(pattern) if path.is_file()})
+
+
+def refuse_finished_output(flag: str, out: Path, patterns: tuple[str, ...], what: str, overwrite: bool) -> list[Path]:
+    """Refuse an `out` that holds a finished `what` unless `overwrite`; returns the files that would be replaced.
+
+    The command removes them itself, once its inputs are known to be good (a failed start
+    must not cost the old results).
+    """
+    held = finished_output(out, patterns)
+    if held and not overwrite:
+        names = ", ".join(str(path.relative_to(out)) for path in held[:4]) + (", ..." if len(held) > 4 else "")
+        raise ArgumentError(f"{flag} {out} already holds {what} ({names}): pass --overwrite to replace it, "
+                            "or choose another folder")
+    return held
+
+
 def output_file(flag: str, path) -> Path:
     """A file path that can be written: not a folder, in a folder that exists or can be created."""
     p = Path(path)

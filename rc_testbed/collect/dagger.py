@@ -29,10 +29,17 @@ import numpy as np
 from rc_testbed import suite
 from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, make_drivers, scenario
 from rc_testbed.collect.plan import (
-    DAGGER_FIRST_INDEX, EPISODE_SEED_STRIDE, EPISODES_PER_ROUND, PlanItem, episode_seed, get_plan, schedule,
+    DAGGER_FIRST_INDEX,
+    EPISODE_SEED_STRIDE,
+    EPISODES_PER_ROUND,
+    PlanItem,
+    episode_seed,
+    get_plan,
+    schedule,
 )
 from rc_testbed.data import finished_episodes, init_dataset, write_episode
-from rc_testbed.data.writer import update_meta
+from rc_testbed.data.lock import DatasetLock
+from rc_testbed.data.writer import config_differences, update_meta
 from rc_testbed.drivers.dagger import DaggerMix
 
 MAX_ROUNDS = (EPISODE_SEED_STRIDE - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND
@@ -150,6 +157,11 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
         raise FileNotFoundError(f"{root} is not a dataset (no dataset.json): run `rc-testbed collect --out {root}` first")
     if not Path(config.learner).is_file():
         raise FileNotFoundError(f"learner checkpoint {config.learner} not found (train one with `rc-testbed train`)")
+    with DatasetLock(root):
+        return _record_round(root, config, workers, progress, run_jobs)
+
+
+def _record_round(root: Path, config: DaggerConfig, workers: int, progress: bool, run_jobs) -> dict:
     from rc_testbed.data import DatasetError
     from rc_testbed.policy.checkpoint import load_checkpoint
 
@@ -170,8 +182,10 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
         raise DatasetError(f"{root} has no collected episodes to extend (run or resume `rc-testbed collect`)")
     rounds = {r["round"]: r for r in meta.get("dagger_rounds", [])}
     old = rounds.get(config.round)
-    if old is not None and {k: old.get(k) for k in config.to_dict()} != json.loads(json.dumps(config.to_dict())):
-        raise DatasetError(f"{root}: DAgger round {config.round} was recorded with other settings ({old}); "
+    asked = json.loads(json.dumps(config.to_dict()))
+    if old is not None and (changed := config_differences({k: old.get(k) for k in asked}, asked)):
+        listing = "; ".join(f"{key}: {old.get(key)!r} recorded, {asked[key]!r} asked" for key in changed)
+        raise DatasetError(f"{root}: DAgger round {config.round} was recorded with other settings ({listing}); "
                            f"resume it with those, or record round {max(rounds) + 1}")
     rounds[config.round] = {**config.to_dict(), "learner_epoch": load_checkpoint(config.learner).get("epoch")}
     update_meta(root, "dagger_rounds", [rounds[r] for r in sorted(rounds)])

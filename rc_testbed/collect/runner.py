@@ -8,7 +8,6 @@ GL context is not safe), each with its own EGL context.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import sys
 import time
@@ -17,6 +16,8 @@ from pathlib import Path
 from rc_testbed.collect.episode import CollectConfig, record_episode
 from rc_testbed.collect.plan import get_plan, schedule
 from rc_testbed.data import finished_episodes, init_dataset, write_episode
+from rc_testbed.data.lock import DatasetLock
+from rc_testbed.workers import pool as worker_pool
 
 
 def _record_and_write(job) -> tuple[int, int, str]:
@@ -32,11 +33,12 @@ def collect(out_dir, config: CollectConfig, workers: int = 1, progress: bool = T
     """Record `config.episodes` episodes into `out_dir` (resuming); returns run statistics."""
     out_dir = Path(out_dir)
     plan = get_plan(config.plan)
-    init_dataset(out_dir, {"config": config.to_dict(), "seed": config.seed, "plan": [i.to_dict() for i in plan]})
-    order = schedule(plan, config.episodes)
-    done = finished_episodes(out_dir)
-    jobs = [(str(out_dir), config, plan[order[i]], i) for i in range(config.episodes) if i not in done]
-    stats = run_jobs(out_dir, jobs, workers, _record_and_write, "collect", progress)
+    with DatasetLock(out_dir):
+        init_dataset(out_dir, {"config": config.to_dict(), "seed": config.seed, "plan": [i.to_dict() for i in plan]})
+        order = schedule(plan, config.episodes)  # prefix-stable: growing a dataset keeps episodes 0..n-1
+        done = finished_episodes(out_dir)
+        jobs = [(str(out_dir), config, plan[order[i]], i) for i in range(config.episodes) if i not in done]
+        stats = run_jobs(out_dir, jobs, workers, _record_and_write, "collect", progress)
     stats["episodes_skipped"] = len(done & set(range(config.episodes)))
     stats["sim_s"] = stats["episodes_recorded"] * config.episode_seconds
     return stats
@@ -75,8 +77,7 @@ def _run(jobs, workers: int, work=_record_and_write):
         for job in jobs:
             yield work(job)
         return
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(processes=workers, maxtasksperchild=8) as pool:
+    with worker_pool(workers, maxtasksperchild=8) as pool:
         try:
             yield from pool.imap_unordered(work, jobs)
         except BaseException:

@@ -6,6 +6,7 @@ time order. Every per-frame array has the same first axis N = `num_frames`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +48,18 @@ def _dataset(f: h5py.File, path: str, col: schema.Column) -> h5py.Dataset:
     return ds
 
 
+def _read_checked(ds: h5py.Dataset) -> np.ndarray:
+    """The whole column, checked against the checksum written with it (schema version 2)."""
+    values = ds[...]
+    schema.check_column_digest(values, _stored_digest(ds), ds.name)
+    return values
+
+
+def _stored_digest(ds: h5py.Dataset) -> str | None:
+    digest = ds.attrs.get(schema.CHECKSUM_ATTR)
+    return digest.decode() if isinstance(digest, bytes) else digest
+
+
 def _wrap(path: Path, err: Exception) -> DatasetError:
     return DatasetError(f"{path}: cannot read episode ({type(err).__name__}: {err}). The file is damaged or incomplete: {_FIX}.")
 
@@ -54,7 +67,9 @@ def _wrap(path: Path, err: Exception) -> DatasetError:
 def read_episode(path) -> dict:
     """Read one episode file completely: {"cars": [dict], "state": dict, "attrs": dict}.
 
-    Raises DatasetError naming the file if it is damaged or off-schema.
+    Every column is checked against its stored checksum (schema version 2), so this
+    is also the check `rc-testbed verify` makes. Raises DatasetError naming the file
+    if it is damaged or off-schema.
     """
     path = Path(path)
     try:
@@ -64,8 +79,11 @@ def read_episode(path) -> dict:
             cars = []
             for c in range(int(attrs["num_cars"])):
                 g = schema.car_group(c)
-                cars.append({col.name: _dataset(f, f"{g}/{col.name}", col)[...] for col in schema.CAR_COLUMNS})
-            state = {col.name: _dataset(f, f"state/{col.name}", col)[...] for col in schema.STATE_COLUMNS}
+                cars.append({col.name: _read_checked(_dataset(f, f"{g}/{col.name}", col))
+                             for col in schema.CAR_COLUMNS})
+            state = {col.name: _read_checked(_dataset(f, f"state/{col.name}", col)) for col in schema.STATE_COLUMNS}
+    except schema.ChecksumMismatch as err:
+        raise _wrap(path, err) from err
     except DatasetError:
         raise
     except (OSError, KeyError, ValueError, RuntimeError) as err:
@@ -74,10 +92,10 @@ def read_episode(path) -> dict:
 
 
 def _check_version(path: Path, attrs: dict) -> None:
-    if attrs.get("schema_version") != schema.SCHEMA_VERSION:
+    if attrs.get("schema_version") not in schema.READABLE_VERSIONS:
         raise DatasetError(
             f"{path}: schema_version {attrs.get('schema_version')!r}, this rc_testbed reads "
-            f"{schema.SCHEMA_VERSION}; use a matching rc_testbed or re-collect"
+            f"{list(schema.READABLE_VERSIONS)}; use a matching rc_testbed or re-collect"
         )
 
 
@@ -152,9 +170,10 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
     meta = read_meta(root)
-    if meta.get("schema_version") != schema.SCHEMA_VERSION:
+    if meta.get("schema_version") not in schema.READABLE_VERSIONS:
         raise DatasetError(
-            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads {schema.SCHEMA_VERSION}"
+            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads "
+            f"{list(schema.READABLE_VERSIONS)}"
         )
     available = finished_episodes(root)
     if episodes is None:
@@ -189,10 +208,12 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
                     cols = {col.name: _dataset(f, f"{g}/{col.name}", col) for col in schema.CAR_COLUMNS}
                     t = cols["steering"].shape[0]
                     for n in small_names:
-                        parts[n].append(cols[n][...])
+                        parts[n].append(_read_checked(cols[n]))
                     parts["episode_id"].append(np.full(t, e, dtype=np.int32))
                     parts["car"].append(np.full(t, c, dtype=np.int8))
                     layout.append((path, c, t, tuple(cols["images"].shape[1:3])))
+        except schema.ChecksumMismatch as err:
+            raise _wrap(path, err) from err
         except DatasetError:
             raise
         except (OSError, KeyError, ValueError, RuntimeError) as err:
@@ -235,9 +256,14 @@ def _load_images(layout: list, size: tuple[int, int] | None, crop=FULL_FRAME) ->
         try:
             with h5py.File(path, "r") as f:
                 ds = f[f"{schema.car_group(c)}/images"]
+                expected = _stored_digest(ds)
+                digest = hashlib.sha256()
                 for s in range(0, t, _READ_BLOCK):
                     block = ds[s: min(s + _READ_BLOCK, t)]
+                    digest.update(np.ascontiguousarray(block).tobytes())
                     out[pos + s: pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
+                if expected is not None and digest.hexdigest() != expected:
+                    raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")
         except (OSError, KeyError, ValueError, RuntimeError) as err:
             raise _wrap(path, err) from err
         pos += t

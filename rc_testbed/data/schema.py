@@ -12,11 +12,18 @@ width in pixels, ``nq``/``nv`` the scene's MuJoCo position and velocity sizes.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+from rc_testbed.errors import RCTestbedError
+
+SCHEMA_VERSION = 2
+# Version 1 (rc_testbed <= 0.2.0) is version 2 without the per-column checksums:
+# still read, never written.
+READABLE_VERSIONS = (1, 2)
+CHECKSUM_ATTR = "sha256"  # every column dataset carries the SHA-256 of its raw bytes (version 2)
 FRAME_RATE_HZ = 25.0  # the paper's 80 FPS camera down-sampled to 25 Hz
 
 # Mode codes: what the expert was doing when the frame was recorded. Codes are
@@ -42,8 +49,12 @@ IMAGE_COMPRESSION = "gzip"  # see SCHEMA.md for the measurement behind this choi
 IMAGE_COMPRESSION_LEVEL = 1
 
 
-class DatasetError(RuntimeError):
+class DatasetError(RCTestbedError, RuntimeError):
     """A dataset on disk is missing, damaged or of another schema version."""
+
+
+class ChecksumMismatch(DatasetError):
+    """A column's values differ from the checksum written with them (a flipped bit, a bad copy)."""
 
 
 @dataclass(frozen=True)
@@ -213,3 +224,14 @@ def validate_episode(cars: list, state: dict, attrs: dict) -> dict:
     if dims["T"] == 0:
         raise ValueError("episode has zero frames")
     return dims
+
+
+def column_digest(values: np.ndarray) -> str:
+    """SHA-256 (hex) of a column's values as stored: C order, the column's dtype, no header."""
+    return hashlib.sha256(np.ascontiguousarray(values).tobytes()).hexdigest()
+
+
+def check_column_digest(values: np.ndarray, expected: str | None, column: str) -> None:
+    """DatasetError when a column read back does not match the checksum written with it."""
+    if expected is not None and column_digest(values) != expected:
+        raise ChecksumMismatch(f"column {column!r} fails its checksum")

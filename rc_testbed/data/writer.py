@@ -5,29 +5,27 @@ Layout::
     DIR/dataset.json                  dataset-level metadata (schema_version, config, seed, created)
     DIR/episodes/episode_000000.h5    one HDF5 file per episode
 
-Every file is written under a temporary name in the same folder (so the rename
-never crosses a file system), flushed to disk, and `os.replace`d into place, which
-POSIX makes atomic: readers see either no episode or a complete one.
+Every file goes through `rc_testbed.atomic` (a unique temporary in the same folder,
+fsync, an atomic rename): readers see either no episode or a complete one, and a full
+disk leaves no temporary behind.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import time
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from rc_testbed.atomic import TMP_PREFIX, ensure_free_space, write_atomic, write_text_atomic
 from rc_testbed.data import schema
 from rc_testbed.data.schema import DatasetError
 
 EPISODES_DIRNAME = "episodes"
 META_FILENAME = "dataset.json"
-TMP_PREFIX = ".tmp-"  # temporaries start with this; the reader ignores them
 _EPISODE_RE = re.compile(r"^episode_(\d{6,})\.h5$")
 
 
@@ -37,57 +35,6 @@ def episodes_dir(dataset_dir) -> Path:
 
 def episode_path(dataset_dir, index: int) -> Path:
     return episodes_dir(dataset_dir) / schema.episode_filename(index)
-
-
-def _fsync_dir(path: Path) -> None:
-    # The rename itself must reach the disk too, or a power cut can lose it.
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-def _umask() -> int:
-    """The process umask, read without changing it (Linux: /proc/self/status) where possible."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    # Elsewhere the only way is to set it and put it back (a brief window for other threads).
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _new_file_mode() -> int:
-    """The mode open() gives a new file (0644 under umask 022); mkstemp's temporaries are 0600."""
-    return 0o666 & ~_umask()
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write `text` to `path` all at once: a unique temporary, fsync, rename, the user's umask."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX + path.name + ".")
-    try:
-        with os.fdopen(fd, "w") as f:
-            os.fchmod(f.fileno(), _new_file_mode())
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
 
 
 def read_meta(dataset_dir) -> dict:
@@ -118,14 +65,17 @@ def clean_temporaries(dataset_dir) -> list[Path]:
     return removed
 
 
-def init_dataset(dataset_dir, meta: dict) -> dict:
+def init_dataset(dataset_dir, meta: dict, growable: tuple[str, ...] = ("episodes",)) -> dict:
     """Create (or reopen for resume) a dataset folder; returns the stored metadata.
 
     meta: JSON-serialisable dict, typically {"config": {...}, "seed": int, ...}.
     The writer adds schema_version and created (UTC ISO time). Reopening an
-    existing dataset refuses another schema version, or a different config or
-    seed, because mixing them would make the dataset lie about how it was made.
-    Stale temporaries from a killed run are removed.
+    existing dataset refuses another schema version, or a config or seed that differs
+    in anything but the `growable` top-level config keys (the error names each key),
+    because mixing them would make the dataset lie about how it was made. A larger
+    value of a growable key (more episodes) is stored: the dataset grows. Stale
+    temporaries from a killed run are removed. Hold a `DatasetLock` around it and
+    the writes that follow.
     """
     root = Path(dataset_dir)
     meta_path = root / META_FILENAME
@@ -133,16 +83,34 @@ def init_dataset(dataset_dir, meta: dict) -> dict:
         old = read_meta(root)
         version = old.get("schema_version")
         if version != schema.SCHEMA_VERSION:
+            readable = " (this rc_testbed still reads it)" if version in schema.READABLE_VERSIONS else ""
             raise DatasetError(
-                f"{meta_path}: dataset has schema_version {version!r}, this rc_testbed writes "
-                f"{schema.SCHEMA_VERSION}; refusing to mix them. Collect into a new folder."
+                f"{meta_path}: dataset has schema_version {version!r}{readable}, this rc_testbed writes "
+                f"{schema.SCHEMA_VERSION}; refusing to mix them in one folder. Collect into a new folder."
             )
-        for key in ("config", "seed"):
-            if key in meta and key in old and _jsonable(meta[key]) != old[key]:
+        if "seed" in meta and "seed" in old and _jsonable(meta["seed"]) != old["seed"]:
+            raise DatasetError(
+                f"{meta_path}: existing dataset was made with seed {old['seed']!r}, not {meta['seed']!r}; "
+                "resume with the same seed or collect into a new folder"
+            )
+        if "config" in meta and "config" in old:
+            new_config = _jsonable(meta["config"])
+            changed = config_differences(old["config"], new_config)
+            fixed = [key for key in changed if key not in growable]
+            if fixed:
+                listing = "; ".join(
+                    f"{key}: {_lookup(old['config'], key)!r} here, {_lookup(new_config, key)!r} asked" for key in fixed
+                )
                 raise DatasetError(
-                    f"{meta_path}: existing dataset was made with a different {key!r}; "
+                    f"{meta_path}: existing dataset was made with other settings ({listing}); "
                     "resume with the same settings or collect into a new folder"
                 )
+            grown = {key: new_config[key] for key in changed
+                     if isinstance(new_config.get(key), int | float) and new_config[key] > old["config"].get(key, 0)}
+            if grown:
+                # Asking for more episodes grows the dataset: the stored config says how many were asked for.
+                old["config"].update(grown)
+                write_text_atomic(meta_path, json.dumps(old, indent=2, sort_keys=True) + "\n")
         episodes_dir(root).mkdir(parents=True, exist_ok=True)
         clean_temporaries(root)
         return old
@@ -167,6 +135,30 @@ def update_meta(dataset_dir, key: str, value) -> dict:
     meta[key] = _jsonable(value)
     write_text_atomic(root / META_FILENAME, json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return meta
+
+
+def config_differences(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two JSON dicts (nested dicts compared key by key)."""
+    keys = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key, _MISSING), new.get(key, _MISSING)
+        if isinstance(a, dict) and isinstance(b, dict):
+            keys.extend(config_differences(a, b, f"{prefix}{key}."))
+        elif a != b:
+            keys.append(f"{prefix}{key}")
+    return keys
+
+
+_MISSING = "<absent>"
+
+
+def _lookup(config: dict, dotted: str):
+    value = config
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return _MISSING
+        value = value[part]
+    return value
 
 
 def _jsonable(value):
@@ -222,11 +214,14 @@ def _write_file(path: Path, index: int, cars: list, state: dict, attrs: dict) ->
                 else:
                     ds = group.create_dataset(col.name, data=data)
                 ds.attrs["unit"] = col.unit
+                ds.attrs[schema.CHECKSUM_ATTR] = schema.column_digest(np.asarray(data, dtype=col.dtype))
                 if col.name == "mode":
                     ds.attrs["mode_codes"] = json.dumps(schema.MODE_CODES)
         sgroup = f.create_group("state")
         for col in schema.STATE_COLUMNS:
-            sgroup.create_dataset(col.name, data=state[col.name]).attrs["unit"] = col.unit
+            ds = sgroup.create_dataset(col.name, data=state[col.name])
+            ds.attrs["unit"] = col.unit
+            ds.attrs[schema.CHECKSUM_ATTR] = schema.column_digest(np.asarray(state[col.name], dtype=col.dtype))
 
 
 def write_episode(dataset_dir, index: int, cars: list[dict[str, np.ndarray]],
@@ -247,19 +242,13 @@ def write_episode(dataset_dir, index: int, cars: list[dict[str, np.ndarray]],
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
     final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=final.parent, prefix=f"{TMP_PREFIX}{final.name}.")
-    tmp = Path(tmp_name)
-    try:
-        try:
-            os.fchmod(fd, _new_file_mode())  # h5py reopens it with "w", which keeps the mode
-        finally:
-            os.close(fd)
-        _write_file(tmp, index, cars, state, attrs)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(final.parent)
+    # HDF5 handles a full disk badly (tracebacks from its C layer, at worst a crash):
+    # refuse up front when even the uncompressed columns would not fit.
+    ensure_free_space(final, _raw_bytes(cars, state))
+    write_atomic(final, lambda tmp: _write_file(tmp, index, cars, state, attrs))
     return final
+
+
+def _raw_bytes(cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray]) -> int:
+    arrays = [np.asarray(v) for columns in cars for v in columns.values()] + [np.asarray(v) for v in state.values()]
+    return int(sum(a.nbytes for a in arrays)) + (1 << 20)

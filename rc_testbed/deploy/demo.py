@@ -22,6 +22,8 @@ import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+from rc_testbed.atomic import write_json_atomic, write_text_atomic
+
 
 @dataclass(frozen=True)
 class DemoConfig:
@@ -57,16 +59,16 @@ class DemoConfig:
 
 def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     from rc_testbed.collect.dagger import DaggerConfig, dagger_round
-    from rc_testbed.paths import SHIPPED_POLICY
     from rc_testbed.collect.runner import collect, composition
     from rc_testbed.data import open_dataset
     from rc_testbed.deploy.evaluate import evaluate
+    from rc_testbed.paths import SHIPPED_POLICY
     from rc_testbed.policy.config import TrainConfig
     from rc_testbed.policy.train import train
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "demo_config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    write_json_atomic(out / "demo_config.json", config.to_dict())
     timings = {}
 
     start = time.perf_counter()
@@ -117,7 +119,7 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     timings["evaluate_s"] = time.perf_counter() - start
 
     report = out / "report.md"
-    report.write_text(_report(config, shares, metrics, evaluations, timings))
+    write_text_atomic(report, _report(config, shares, metrics, evaluations, timings))
     return report
 
 

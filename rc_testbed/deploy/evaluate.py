@@ -15,7 +15,6 @@ further suite keywords (e.g. `{"randomization": "appearance"}`).
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,11 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from rc_testbed import suite
+from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.collect.plan import MAX_COLLECTION_SEED
-from rc_testbed.data.writer import write_text_atomic
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
 from rc_testbed.deploy.policies import load_policy
+from rc_testbed.workers import pool as worker_pool
 from rc_testbed.world.interface import get_profile
 
 RESULTS_SCHEMA_VERSION = 1
@@ -113,9 +113,7 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     bar = tqdm(total=config.trials, desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr)
     outcomes = []
     if parallel:
-        import multiprocessing
-
-        with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
+        with worker_pool(config.workers) as pool:
             for outcome in pool.imap(_trial_job, jobs):
                 outcomes.append(outcome)
                 bar.update(1)
@@ -135,7 +133,7 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     results["policy_file"] = policy_file_identity(policy_spec)
     # Atomic: a run killed while writing leaves no half-written results for a resume to trip on.
     write_text_atomic(out_dir / "table.md", markdown_table([results]))
-    write_text_atomic(out_dir / "results.json", json.dumps(results, indent=2))
+    write_json_atomic(out_dir / "results.json", results)
     from rc_testbed.deploy.plots import plot_trajectories
 
     plot_trajectories(track, [np.asarray(t.poses) for t in traces], [r["status"] for r in rows],

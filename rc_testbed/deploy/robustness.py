@@ -22,6 +22,7 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate, policy_file_identity
 from rc_testbed.deploy.stats import format_rate, wilson_interval
 
@@ -146,7 +147,7 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
                 results[(policy_label(spec), cell)] = stored
             else:
                 jobs.append((spec, cell, wanted, folder))
-    top_path.write_text(json.dumps(top, indent=2))
+    write_json_atomic(top_path, top)
     for i, (spec, cell, wanted, folder) in enumerate(jobs, 1):
         if progress:
             print(f"[robustness {i}/{len(jobs)}] {policy_label(spec)} on {cell.name}", file=sys.stderr)
@@ -154,11 +155,11 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
     rows = summarise({key: results[key] for key in
                       ((policy_label(spec), cell) for spec in policies for cell in cells)})
     report = {"policy": policy_spec, "config": config.to_dict(), "rows": rows}
-    (out_dir / "robustness.json").write_text(json.dumps(report, indent=2))
+    write_json_atomic(out_dir / "robustness.json", report)
     note = (f"Made by `run_robustness` (rc_testbed.deploy.robustness) for policy `{policy_spec}` with "
             f"{json.dumps(config.to_dict())}; every cell drives the same trial seeds. Success: k/n with its "
             "95 % Wilson interval. Paper: the real car's Table II (20 laps), for comparison with the overtake rows.")
-    (out_dir / "robustness.md").write_text(markdown(rows, note))
+    write_text_atomic(out_dir / "robustness.md", markdown(rows, note))
     plot_delay_curves(rows, out_dir / "robustness.png")
     return report
 

@@ -17,10 +17,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from rc_testbed.atomic import save_torch_atomic
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
 from rc_testbed.dqn.env import STATE_DIM
 from rc_testbed.dqn.network import QNetwork
-from rc_testbed.policy.checkpoint import atomic_torch_save
 
 
 @dataclass(frozen=True)
@@ -177,13 +177,14 @@ class DQNAgent:
             "frame": int(frame),
             "updates": int(self.updates),
         }
-        atomic_torch_save(payload, path)
+        save_torch_atomic(payload, path)
         return path
 
     @classmethod
     def load(cls, path) -> "DQNAgent":
         """An agent from `save`'s file; CheckpointMismatch (one line) for any other file."""
-        from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT, CheckpointMismatch, read_torch_file
+        from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
+        from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
 
         payload = read_torch_file(path, "a DQN checkpoint")
         keys = {"online", "target", "optimizer", "config", "updates"}

@@ -16,12 +16,12 @@ instead (the loss history is in loss.csv).
 from __future__ import annotations
 
 import csv
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from rc_testbed.atomic import write_json_atomic
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at
 from rc_testbed.dqn.baselines import Score
 from rc_testbed.dqn.env import STATE_DIM, VecArena, make_env, run_episode
@@ -71,7 +71,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    write_json_atomic(out / "config.json", config.to_dict())
     rng = np.random.default_rng(config.seed)
     agent = DQNAgent(config)
     envs = VecArena(config.n_envs, config.seed, config.task_kwargs, config.actions)
@@ -144,7 +144,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         "interrupted": interrupted,
         "final_checkpoint": str(out / ("interrupted.pt" if interrupted else "final.pt")),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json_atomic(out / "summary.json", summary)
     try:
         from rc_testbed.dqn.plots import plot_run
 

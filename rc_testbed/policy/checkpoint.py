@@ -9,12 +9,12 @@ A checkpoint carries everything needed to rebuild and continue its run:
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import torch
 import torch.nn as nn
 
+from rc_testbed.atomic import save_torch_atomic
 from rc_testbed.errors import RCTestbedError
 from rc_testbed.policy.config import PolicyConfig
 from rc_testbed.policy.models import build
@@ -44,19 +44,9 @@ def save_checkpoint(path: str | Path, model: nn.Module, *, train_config=None, ep
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "extra": dict(extra or {}),
     }
-    atomic_torch_save(payload, path)
+    save_torch_atomic(payload, path)
 
 
-def atomic_torch_save(payload, path: str | Path) -> None:
-    """torch.save to a temporary file, then rename: a crash mid-save never leaves half a file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        torch.save(payload, tmp)  # a plain open(): the file gets the user's umask (0644 under 022)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def read_torch_file(path: str | Path, what: str = "a checkpoint"):

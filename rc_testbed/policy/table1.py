@@ -7,9 +7,9 @@ architecture's history), each with its preset's defaults.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.policy.config import ARCHS, TrainConfig, preset
 from rc_testbed.policy.train import load_data, train
 
@@ -43,8 +43,8 @@ def run_table1(data, out_dir, epochs: int = 10, preset_name: str = "default", de
                      "val_windows": m["val_windows"], "epochs": epochs, "run": str(out / arch)})
     result = {"preset": preset_name, "seed": seed, "data": str(data) if isinstance(data, (str, Path)) else "in-memory",
               "val_episodes": m["val_episodes"], "rows": rows}
-    (out / "table1.json").write_text(json.dumps(result, indent=2))
-    (out / "table1.md").write_text(format_table1(result) + "\n")
+    write_json_atomic(out / "table1.json", result)
+    write_text_atomic(out / "table1.md", format_table1(result) + "\n")
     return result
 
 

@@ -18,7 +18,6 @@ the step, and every epoch reseeds its shuffle, augmentation and dropout from
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from rc_testbed.atomic import write_json_atomic
 from rc_testbed.data.view import FULL_FRAME, validate_crop
 from rc_testbed.errors import ConfigError, DeviceUnavailable
 from rc_testbed.policy.checkpoint import CheckpointMismatch, load_checkpoint, load_weights, save_checkpoint
@@ -189,9 +189,9 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
             print(f"resuming {out} after epoch {start_epoch}/{config.epochs}", file=sys.stderr)
     elif resume and verbose:
         print(f"--resume: no {out / 'checkpoint.pt'} yet, starting from epoch 1", file=sys.stderr)
-    (out / "config.json").write_text(json.dumps(
+    write_json_atomic(out / "config.json",
         {"train": config.to_dict(), "data": str(data) if isinstance(data, (str, Path)) else type(data).__name__,
-         "train_episodes": train_eps, "val_episodes": val_eps}, indent=2))
+         "train_episodes": train_eps, "val_episodes": val_eps})
 
     amp = dev.type == "cuda"  # bf16 autocast on CUDA only; the CPU path stays float32 and deterministic
     total_steps = config.epochs * len(train_loader)
@@ -246,7 +246,7 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
                                    "r2_throttle": history["val_r2_throttle"][best_epoch - 1]},
                "train_windows": int(len(ends["train"])), "val_windows": int(len(ends["val"])),
                "train_episodes": train_eps, "val_episodes": val_eps, "history": history}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_json_atomic(out / "metrics.json", metrics)
     plot_losses(history, out / "loss.png", title=f"{pcfg.arch}: MSE steering + throttle")
     return metrics
 

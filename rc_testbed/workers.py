@@ -1,0 +1,58 @@
+"""Worker processes that behave: spawned, quiet on Ctrl-C, and gone when their parent is.
+
+Collection and evaluation fan episodes out to a `spawn` pool (a forked GL context is
+not safe). Two things a plain pool gets wrong for a command-line tool:
+
+- Ctrl-C reaches the whole process group, so every worker would print its own
+  KeyboardInterrupt traceback; workers ignore SIGINT and the parent, which
+  handles it, terminates them.
+- A parent killed with SIGKILL leaves its workers running to the end of their
+  episode and failing on the broken result pipe; on Linux each worker asks the
+  kernel (prctl PR_SET_PDEATHSIG) for SIGTERM the moment its parent dies. Elsewhere
+  it watches its parent's PID from a daemon thread.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+
+_PR_SET_PDEATHSIG = 1
+_PARENT_POLL_S = 1.0
+
+
+def pool(processes: int, maxtasksperchild: int | None = None):
+    """A spawn-context `multiprocessing.Pool` whose workers end with their parent."""
+    context = multiprocessing.get_context("spawn")
+    return context.Pool(processes=processes, maxtasksperchild=maxtasksperchild,
+                        initializer=_init_worker, initargs=(os.getpid(),))
+
+
+def _init_worker(parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not _ask_kernel_for_sigterm_on_parent_death():
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    # The parent may have died before the request above took effect.
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
+def _ask_kernel_for_sigterm_on_parent_death() -> bool:
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(_PARENT_POLL_S)
+    os._exit(0)
