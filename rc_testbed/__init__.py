@@ -4,6 +4,7 @@ Importing the package selects EGL as MuJoCo's OpenGL back end unless the user
 already chose one, because every renderer in this project is headless.
 """
 
+import importlib.util as _importlib_util
 import os as _os
 
 # MuJoCo reads MUJOCO_GL when its rendering module is first imported, so this
@@ -34,12 +35,10 @@ def _preload_triton_before_gl() -> None:
         return
     if _os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"):
         return
-    import importlib.util
-
-    if importlib.util.find_spec("triton") is None:
+    if _importlib_util.find_spec("triton") is None:
         return
     try:
-        import triton  # noqa: F401
+        import triton  # noqa: F401, PLC0415 - the point: before any GL context, and only if installed
     except Exception:  # a broken triton is torch's problem to report, not ours
         pass
 

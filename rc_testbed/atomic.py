@@ -22,11 +22,15 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from rc_testbed.errors import RCTestbedError
 
 TMP_PREFIX = ".tmp-"  # temporaries start with this; readers skip them and resumes delete them
 _NO_SPACE = {errno.ENOSPC, errno.EDQUOT}
+
+# What the writers here accept as a path: a str or any os.PathLike (a Path).
+StrPath = str | os.PathLike[str]
 
 
 class DiskFull(RCTestbedError, OSError):
@@ -94,7 +98,7 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def write_atomic(path, write: Callable[[Path], None]) -> Path:
+def write_atomic(path: StrPath, write: Callable[[Path], object]) -> Path:
     """Have `write(tmp_path)` create the file's content, then move it into place at `path`.
 
     `write` gets a fresh, empty temporary that already has the final mode; it may
@@ -134,12 +138,29 @@ def _disk_looks_full(path: Path) -> bool:
     return free is not None and free < 64 * 1024
 
 
-def write_text_atomic(path, text: str) -> Path:
+def remove_stale_temporaries(folder: StrPath) -> list[Path]:
+    """Delete the temporaries a killed writer left in `folder`; returns what was removed.
+
+    A SIGKILL (or a power cut) between creating a temporary and renaming it leaves it
+    behind; commands that resume call this when they start, while no other writer
+    uses the folder.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for path in folder.glob(TMP_PREFIX + "*"):
+        path.unlink(missing_ok=True)
+        removed.append(path)
+    return removed
+
+
+def write_text_atomic(path: StrPath, text: str) -> Path:
     """Write `text` (UTF-8) to `path` all at once."""
     return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def write_json_atomic(path, value, **dumps_kwargs) -> Path:
+def write_json_atomic(path: StrPath, value: Any, **dumps_kwargs: Any) -> Path:
     """Write `value` as JSON (indent 2 unless told otherwise, ending with a newline).
 
     NaN and infinities are not JSON (other tools refuse such files): they are written
@@ -149,7 +170,7 @@ def write_json_atomic(path, value, **dumps_kwargs) -> Path:
     return write_text_atomic(path, json.dumps(finite_or_null(value), allow_nan=False, **dumps_kwargs) + "\n")
 
 
-def finite_or_null(value):
+def finite_or_null(value: Any) -> Any:
     """`value` with every non-finite float (recursively, in dicts, lists and tuples) replaced by None."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
@@ -160,9 +181,9 @@ def finite_or_null(value):
     return value
 
 
-def save_torch_atomic(payload, path) -> Path:
+def save_torch_atomic(payload: Any, path: StrPath) -> Path:
     """torch.save `payload` to `path` all at once."""
     # Imported here: the data layer writes through this module and must not pay for torch.
-    import torch
+    import torch  # noqa: PLC0415 - the data layer writes through here and must not pay for torch
 
     return write_atomic(path, lambda tmp: torch.save(payload, tmp))

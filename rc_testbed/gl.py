@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Protocol
 
 import mujoco
 
@@ -50,6 +51,14 @@ Run `rc-testbed doctor` to check again."""
 
 class GLUnavailableError(RuntimeError):
     """No OpenGL context could be created; the message says what to install."""
+
+
+class OpenGLContext(Protocol):
+    """What this project uses of mujoco's GLContext classes (egl, osmesa, glfw)."""
+
+    def make_current(self) -> None: ...
+
+    def free(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -87,18 +96,18 @@ def _context_class(backend: str):
     # mujoco before rc_testbed would otherwise silently get GLFW, which fails headless.
     if backend == "egl":
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-        from mujoco.egl import GLContext
+        from mujoco.egl import GLContext  # noqa: PLC0415 - only the chosen back end can be imported
     elif backend == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-        from mujoco.osmesa import GLContext
+        from mujoco.osmesa import GLContext  # noqa: PLC0415 - only the chosen back end can be imported
     elif backend in ("glfw", "glx", "", "1", "on", "true", "enable", "enabled"):
-        from mujoco.glfw import GLContext
+        from mujoco.glfw import GLContext  # noqa: PLC0415 - only the chosen back end can be imported
     else:
         raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason="unknown MUJOCO_GL value"))
     return GLContext
 
 
-def create_context(width_px: int = 64, height_px: int = 64):
+def create_context(width_px: int = 64, height_px: int = 64) -> OpenGLContext:
     """A current OpenGL context of the MUJOCO_GL back end; raises GLUnavailableError with install help."""
     backend = backend_name()
     try:
@@ -107,9 +116,7 @@ def create_context(width_px: int = 64, height_px: int = 64):
     except GLUnavailableError:
         raise
     except Exception as err:  # EGL/GLFW/OSMesa raise many unrelated types here
-        raise GLUnavailableError(
-            INSTALL_HELP.format(backend=backend, reason=f"{type(err).__name__}: {err}")
-        ) from err
+        raise GLUnavailableError(INSTALL_HELP.format(backend=backend, reason=f"{type(err).__name__}: {err}")) from err
     if backend != "egl" and backend != "osmesa" and not getattr(ctx, "_context", True):
         # GLFW only warns when it cannot open a window (no DISPLAY) and returns no context.
         ctx.free()
@@ -117,7 +124,7 @@ def create_context(width_px: int = 64, height_px: int = 64):
     return ctx
 
 
-def make_mjr_context(model: mujoco.MjModel, font_scale: int = mujoco.mjtFontScale.mjFONTSCALE_100):
+def make_mjr_context(model: mujoco.MjModel, font_scale: int = mujoco.mjtFontScale.mjFONTSCALE_100) -> mujoco.MjrContext:
     """mujoco.MjrContext for the current GL context, with MuJoCo's fatal error made readable."""
     try:
         return mujoco.MjrContext(model, font_scale)
@@ -127,7 +134,7 @@ def make_mjr_context(model: mujoco.MjModel, font_scale: int = mujoco.mjtFontScal
 
 def _gl_strings() -> tuple[str, str, str]:
     # PyOpenGL ships with MuJoCo's EGL/OSMesa back ends and binds to the current context.
-    from OpenGL import GL
+    from OpenGL import GL  # noqa: PLC0415 - PyOpenGL binds to the back end (PYOPENGL_PLATFORM) at import
 
     def get(name) -> str:
         value = GL.glGetString(name)
@@ -182,8 +189,9 @@ QUALITIES = {
     # llvmpipe: a shadow pass per light and 4x MSAA dominate software rendering.
     "fast": RenderQuality("fast", shadows=False, reflections=False, offsamples=0, shadowsize_px=1024),
     # GPUs: shadows and reflections cost well under a millisecond.
-    "quality": RenderQuality("quality", shadows=True, reflections=True, offsamples=4, shadowsize_px=4096,
-                             numslices=28, numstacks=16),
+    "quality": RenderQuality(
+        "quality", shadows=True, reflections=True, offsamples=4, shadowsize_px=4096, numslices=28, numstacks=16
+    ),
 }
 
 
@@ -236,7 +244,7 @@ def skip_sky_mipmaps(con: mujoco.MjrContext, model: mujoco.MjModel, px_per_90deg
     their mipmaps (no aliasing). Call with `con`'s GL context current; returns
     whether anything changed.
     """
-    from OpenGL import GL
+    from OpenGL import GL  # noqa: PLC0415 - PyOpenGL binds to the back end (PYOPENGL_PLATFORM) at import
 
     changed = False
     for i in range(con.ntexture):

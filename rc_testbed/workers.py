@@ -29,8 +29,9 @@ _PARENT_POLL_S = 1.0
 def pool(processes: int, maxtasksperchild: int | None = None):
     """A spawn-context `multiprocessing.Pool` whose workers end with their parent."""
     context = multiprocessing.get_context("spawn")
-    return context.Pool(processes=processes, maxtasksperchild=maxtasksperchild,
-                        initializer=_init_worker, initargs=(os.getpid(),))
+    return context.Pool(
+        processes=processes, maxtasksperchild=maxtasksperchild, initializer=_init_worker, initargs=(os.getpid(),)
+    )
 
 
 def _init_worker(parent_pid: int) -> None:

@@ -44,8 +44,7 @@ class Log:
         return np.array([getattr(row[car], attr) for row in self.outputs])
 
 
-def run(drivers, starts, duration_s: float, seed: int = 0, track: TrackConfig = TrackConfig(),
-        stop=None) -> Log:
+def run(drivers, starts, duration_s: float, seed: int = 0, track: TrackConfig = TrackConfig(), stop=None) -> Log:
     """Drive for `duration_s` seconds.
 
     drivers: one per car, or None to park that car in the infield.

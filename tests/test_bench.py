@@ -10,8 +10,12 @@ import pytest
 @pytest.mark.render
 @pytest.mark.slow
 def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
-    out = subprocess.run([sys.executable, "-m", "rc_testbed", "bench", "--only", "fisheye", "--quick", "--json"],
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "bench", "--only", "fisheye", "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     figures = json.loads(out.stdout)
     by_name = {f["name"]: f["value"] for f in figures["figures"]}
@@ -21,9 +25,17 @@ def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
     # a bench that timed the wrong thing (or nothing) would not show it.
     assert by_name["fisheye.cost_ratio"] > 1.0
     assert by_name["fisheye.two_mounts_fps"] < by_name["fisheye.one_mount_fps"] < by_name["fisheye.pinhole_fps"]
-    probe = subprocess.run([sys.executable, "-c", "from rc_testbed.gl import backend_info; i = backend_info(); "
-                            "print(i.software and i.llvmpipe_threads.strip() == '0')"],
-                           capture_output=True, text=True, timeout=120)
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from rc_testbed.gl import backend_info; i = backend_info(); "
+            "print(i.software and i.llvmpipe_threads.strip() == '0')",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     # On llvmpipe under rc_testbed's LP_NUM_THREADS=0 the bench also runs a child with llvmpipe's
     # own raster threads, the baseline of that default; on a GPU there is nothing to compare.
     assert ("fisheye.threaded.one_mount_fps" in by_name) == (probe.stdout.strip() == "True"), probe.stdout
@@ -34,8 +46,12 @@ def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
 @pytest.mark.render
 @pytest.mark.slow
 def test_suite_bench_measures_the_vehicle_interface_against_the_ideal_one():
-    out = subprocess.run([sys.executable, "-m", "rc_testbed", "bench", "--only", "suite", "--quick", "--json"],
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "bench", "--only", "suite", "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr
     figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
     paper = figures["suite.two_cars_paper_interface_steps_per_s"]

@@ -13,8 +13,12 @@ def test_missing_dataset_and_checkpoint_are_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"rc-testbed collect --out {tmp_path / 'nope'}" in err and len(err.strip().splitlines()) == 1
 
-    assert main(["evaluate", "--policy", str(tmp_path / "missing.pt"), "--task", "lane_keep",
-                 "--out", str(tmp_path / "ev")]) == 2
+    assert (
+        main(
+            ["evaluate", "--policy", str(tmp_path / "missing.pt"), "--task", "lane_keep", "--out", str(tmp_path / "ev")]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "neither 'expert' nor an existing checkpoint" in err and len(err.strip().splitlines()) == 1
 
@@ -58,7 +62,7 @@ def test_every_command_defaults_to_the_paper_vehicle_interface():
 
 
 def test_the_demo_collects_and_evaluates_under_the_paper_interface():
-    from rc_testbed.deploy.demo import DemoConfig, demo_collect_config, demo_eval_config
+    from rc_testbed.pipeline.demo import DemoConfig, demo_collect_config, demo_eval_config
 
     collect = demo_collect_config(DemoConfig())
     assert collect.interface == "paper" and collect.randomization is True and collect.latency_ms is None

@@ -38,8 +38,9 @@ def driving_checkpoint(tmp_path):
     from rc_testbed.policy.config import PolicyConfig
     from rc_testbed.policy.models import build
 
-    config = PolicyConfig(arch="cnn2d", n_frames=1, input_size=64, widths=(4, 4, 4, 4, 4), hidden=8,
-                          lstm_hidden=8, crop=(0, 1, 0, 1))
+    config = PolicyConfig(
+        arch="cnn2d", n_frames=1, input_size=64, widths=(4, 4, 4, 4, 4), hidden=8, lstm_hidden=8, crop=(0, 1, 0, 1)
+    )
     path = tmp_path / "driving.pt"
     save_checkpoint(path, build(config))
     return path
@@ -98,8 +99,12 @@ def test_out_under_a_read_only_folder_is_one_line(tmp_path, capsys):
     locked.mkdir()
     locked.chmod(0o555)
     try:
-        _refused(capsys, ["train", "--data", str(tmp_path / "ds"), "--arch", "cnn2d", "--out", str(locked / "run")],
-                 "--out", "not writable")
+        _refused(
+            capsys,
+            ["train", "--data", str(tmp_path / "ds"), "--arch", "cnn2d", "--out", str(locked / "run")],
+            "--out",
+            "not writable",
+        )
         _refused(capsys, ["collect", "--out", str(locked / "ds")], "--out", "not writable")
     finally:
         locked.chmod(0o755)
@@ -133,15 +138,25 @@ def test_dagger_checks_round_beta_episodes_seconds_workers_and_policy(tmp_path, 
     _refused(capsys, [*base, "--episodes", "501"], "--episodes")
     _refused(capsys, [*base, "--episode-seconds", "-1"], "--episode-seconds")
     _refused(capsys, [*base, "--workers", "0"], "--workers")
-    _refused(capsys, ["dagger", "--data", str(tmp_path / "ds"), "--policy", str(text_file)],
-             "--policy", "not an rc_testbed policy checkpoint")
+    _refused(
+        capsys,
+        ["dagger", "--data", str(tmp_path / "ds"), "--policy", str(text_file)],
+        "--policy",
+        "not an rc_testbed policy checkpoint",
+    )
 
 
-def test_dqn_commands_check_numbers_set_and_refuse_a_driving_checkpoint(tmp_path, capsys, text_file,
-                                                                        driving_checkpoint):
+def test_dqn_commands_check_numbers_set_and_refuse_a_driving_checkpoint(
+    tmp_path, capsys, text_file, driving_checkpoint
+):
     # A driving policy was a KeyError traceback in DQNAgent.load.
-    _refused(capsys, ["dqn", "play", "--policy", str(driving_checkpoint)], "--policy", "driving-policy",
-             "rc-testbed dqn train")
+    _refused(
+        capsys,
+        ["dqn", "play", "--policy", str(driving_checkpoint)],
+        "--policy",
+        "driving-policy",
+        "rc-testbed dqn train",
+    )
     _refused(capsys, ["dqn", "compare", "--policy", str(driving_checkpoint)], "--policy", "driving-policy")
     _refused(capsys, ["dqn", "play", "--policy", str(text_file)], "--policy", "not a DQN checkpoint")
     _refused(capsys, ["dqn", "play", "--policy", str(tmp_path / "missing.pt")], "--policy", "'rule'")
@@ -179,10 +194,15 @@ def test_summary_errors_are_one_line_with_exit_status_2(tmp_path, capsys):
 def test_the_other_commands_check_their_values_too(tmp_path, capsys, text_file):
     _refused(capsys, ["table1", "--data", str(tmp_path), "--out", str(tmp_path / "t"), "--epochs", "0"], "--epochs")
     _refused(capsys, ["table1", "--data", str(tmp_path), "--out", str(tmp_path / "t"), "--seed", "-1"], "--seed")
-    _refused(capsys, ["saliency", "--policy", str(text_file), "--data", str(tmp_path), "--out", str(tmp_path / "s")],
-             "--policy", "not an rc_testbed policy checkpoint")
-    _refused(capsys, ["saliency", "--policy", "x.pt", "--data", str(tmp_path), "--out", "s", "--frames", "0"],
-             "--frames")
+    _refused(
+        capsys,
+        ["saliency", "--policy", str(text_file), "--data", str(tmp_path), "--out", str(tmp_path / "s")],
+        "--policy",
+        "not an rc_testbed policy checkpoint",
+    )
+    _refused(
+        capsys, ["saliency", "--policy", "x.pt", "--data", str(tmp_path), "--out", "s", "--frames", "0"], "--frames"
+    )
     _refused(capsys, ["demo", "--out", str(tmp_path / "demo"), "--episodes", "1"], "--episodes")
     _refused(capsys, ["demo", "--out", str(tmp_path / "demo"), "--dagger-rounds", "-1"], "--dagger-rounds")
     _refused(capsys, ["demo", "--out", str(tmp_path / "demo"), "--trials", "0"], "--trials")
@@ -200,8 +220,22 @@ def test_train_refuses_an_existing_run_without_resume_and_overwrite_starts_again
     run.mkdir()
     (run / "checkpoint.pt").write_text("a finished run's weights")
     (run / "metrics.json").write_text("{}")
-    base = ["train", "--data", str(data), "--arch", "cnn2d", "--out", str(run), "--device", "cpu",
-            "--epochs", "1", "--batch-size", "64", "--no-augment"]
+    base = [
+        "train",
+        "--data",
+        str(data),
+        "--arch",
+        "cnn2d",
+        "--out",
+        str(run),
+        "--device",
+        "cpu",
+        "--epochs",
+        "1",
+        "--batch-size",
+        "64",
+        "--no-augment",
+    ]
     _refused(capsys, base, "already holds", "--resume", "--overwrite")
     # --overwrite with a dataset that is not there keeps the old run.
     _refused(capsys, [*base[:2], str(tmp_path / "nope"), *base[3:], "--overwrite"], "does not exist")
@@ -248,27 +282,57 @@ def test_commands_that_do_not_resume_refuse_finished_output_unless_overwrite(tmp
     dqn_run.mkdir()
     (dqn_run / "final.pt").write_text("a trained agent")
     (dqn_run / "summary.json").write_text("{}")
-    _refused(capsys, ["dqn", "train", "--out", str(dqn_run), "--frames", "10"], "already holds a DQN run",
-             "final.pt", "--overwrite")
+    _refused(
+        capsys,
+        ["dqn", "train", "--out", str(dqn_run), "--frames", "10"],
+        "already holds a DQN run",
+        "final.pt",
+        "--overwrite",
+    )
     # --overwrite with a bad setting keeps the old run.
-    _refused(capsys, ["dqn", "train", "--out", str(dqn_run), "--frames", "10", "--overwrite", "--set", "nope=1"],
-             "nope")
+    _refused(
+        capsys, ["dqn", "train", "--out", str(dqn_run), "--frames", "10", "--overwrite", "--set", "nope=1"], "nope"
+    )
     assert (dqn_run / "final.pt").read_text() == "a trained agent"
 
     evaluation = tmp_path / "eval"
     evaluation.mkdir()
     (evaluation / "results.json").write_text('{"finished": true}')
-    _refused(capsys, ["evaluate", "--policy", "expert", "--out", str(evaluation), "--trials", "1"],
-             "already holds an evaluation", "results.json", "--overwrite")
-    _refused(capsys, ["evaluate", "--policy", "expert", "--out", str(evaluation), "--trials", "1", "--overwrite",
-                      "--task-kwargs", '{"nope": 1}'], "nope")
+    _refused(
+        capsys,
+        ["evaluate", "--policy", "expert", "--out", str(evaluation), "--trials", "1"],
+        "already holds an evaluation",
+        "results.json",
+        "--overwrite",
+    )
+    _refused(
+        capsys,
+        [
+            "evaluate",
+            "--policy",
+            "expert",
+            "--out",
+            str(evaluation),
+            "--trials",
+            "1",
+            "--overwrite",
+            "--task-kwargs",
+            '{"nope": 1}',
+        ],
+        "nope",
+    )
     assert json.loads((evaluation / "results.json").read_text()) == {"finished": True}
 
     table = tmp_path / "table"
     (table / "cnn3d").mkdir(parents=True)
     (table / "cnn3d" / "best.pt").write_text("an hour of training")
     data = make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=20, image_size=16, seed=3)
-    _refused(capsys, ["table1", "--data", str(data), "--out", str(table), "--epochs", "1"],
-             "already holds a Table I run", "cnn3d/best.pt", "--overwrite")
+    _refused(
+        capsys,
+        ["table1", "--data", str(data), "--out", str(table), "--epochs", "1"],
+        "already holds a Table I run",
+        "cnn3d/best.pt",
+        "--overwrite",
+    )
     _refused(capsys, ["table1", "--data", str(tmp_path / "nope"), "--out", str(table), "--overwrite"], "nope")
     assert (table / "cnn3d" / "best.pt").read_text() == "an hour of training"

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from rc_testbed.collect.episode import CollectConfig
-from rc_testbed.collect.plan import MAX_COLLECTION_SEED, PLANS, episode_seed, get_plan, schedule
+from rc_testbed.collect.plan import PLANS, get_plan, schedule
 from rc_testbed.collect.runner import collect, composition
 from rc_testbed.data import finished_episodes, open_dataset, read_episode
+from rc_testbed.data.episodes import MAX_COLLECTION_SEED, episode_seed
 
 
 def test_schedule_tracks_the_weights_at_every_prefix():
@@ -68,8 +69,12 @@ def test_collected_frames_carry_every_field_and_valid_labels(small_dataset):
 def test_stored_simulator_state_re_renders_the_same_frame(tmp_path):
     # The nominal world: a randomised episode's light, floor and camera mount differ from it.
     out = tmp_path / "ds"
-    collect(out, CollectConfig(plan="laps", episodes=1, episode_seconds=1.6, seed=3, randomization=False),
-            workers=1, progress=False)
+    collect(
+        out,
+        CollectConfig(plan="laps", episodes=1, episode_seconds=1.6, seed=3, randomization=False),
+        workers=1,
+        progress=False,
+    )
     from rc_testbed.fisheye import FisheyeRenderer
     from rc_testbed.world.scene import SceneConfig, build_model
     from rc_testbed.world.track import TrackConfig
@@ -92,8 +97,23 @@ def test_stored_simulator_state_re_renders_the_same_frame(tmp_path):
 @pytest.mark.slow
 def test_killed_collection_keeps_finished_episodes_and_resumes(tmp_path):
     out = tmp_path / "ds"
-    cmd = [sys.executable, "-m", "rc_testbed", "collect", "--out", str(out), "--episodes", "4",
-           "--episode-seconds", "2", "--seed", "5", "--no-progress", "--plan", "laps"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rc_testbed",
+        "collect",
+        "--out",
+        str(out),
+        "--episodes",
+        "4",
+        "--episode-seconds",
+        "2",
+        "--seed",
+        "5",
+        "--no-progress",
+        "--plan",
+        "laps",
+    ]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not ((out / "episodes").exists() and finished_episodes(out)):

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from rc_testbed.collect.dagger import DAGGER_FIRST_INDEX, DaggerConfig, PixelLearner, dagger_round
+from rc_testbed.collect.dagger import DaggerConfig, PixelLearner, dagger_round
 from rc_testbed.collect.episode import CollectConfig
-from rc_testbed.collect.plan import MAX_COLLECTION_SEED, episode_seed
 from rc_testbed.collect.runner import collect, composition
 from rc_testbed.data import DatasetError, open_dataset
+from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, MAX_COLLECTION_SEED, dagger_episode_index, episode_seed
 from rc_testbed.policy.checkpoint import save_checkpoint
 from rc_testbed.policy.config import PolicyConfig
 from rc_testbed.policy.inference import DrivingPolicy
@@ -40,7 +40,11 @@ def test_round_appends_episodes_with_disjoint_indices_seeds_and_provenance(dagge
     assert stats["episodes_recorded"] == 2
     ds = open_dataset(ds_dir, load_images=False)
     new = [e for e in ds.episodes if e >= DAGGER_FIRST_INDEX]
-    assert new == [config.episode_index(0), config.episode_index(1)] == [5500, 5501]
+    assert (
+        new
+        == [config.episode_index(0), config.episode_index(1)]
+        == [dagger_episode_index(2, 0), dagger_episode_index(2, 1)]
+    )
     for e in new:
         attrs = ds.episode_attrs[e]
         assert attrs["seed"] == episode_seed(3, e) < MAX_COLLECTION_SEED
@@ -67,7 +71,7 @@ def test_executed_commands_are_the_learners_on_every_frame_or_the_experts_label(
     ds = open_dataset(ds_dir)
     policy = DrivingPolicy.from_checkpoint(config.learner)
     from_expert = []
-    for e in (5500, 5501):
+    for e in (config.episode_index(0), config.episode_index(1)):
         ego = (ds.episode_id == e) & (ds.car == 0)
         # Replaying the learner on the recorded frames gives its commands only if it
         # saw every frame, in order, from a reset at the episode's start.

@@ -8,10 +8,20 @@ import h5py
 import numpy as np
 import pytest
 
+from rc_testbed import atomic
 from rc_testbed.cli import main as cli_main
-from rc_testbed.data import (DatasetError, finished_episodes, format_summary, init_dataset,
-                             open_dataset, read_episode, summarize, write_episode)
-from rc_testbed.data import schema, writer
+from rc_testbed.data import (
+    DatasetError,
+    finished_episodes,
+    format_summary,
+    init_dataset,
+    open_dataset,
+    read_episode,
+    schema,
+    summarize,
+    write_episode,
+    writer,
+)
 from rc_testbed.data.synthetic import make_synthetic_dataset, synthetic_episode
 
 
@@ -140,7 +150,7 @@ def test_interrupted_write_leaves_no_partial_episode(root, monkeypatch):
     assert finished_episodes(root) == {0}
     assert sorted(p.name for p in (root / "episodes").iterdir()) == ["episode_000000.h5"]
     # A kill -9 leaves its temporary behind: the reader ignores it, init_dataset removes it.
-    stale = root / "episodes" / (writer.TMP_PREFIX + "episode_000001.h5.abc123")
+    stale = root / "episodes" / (atomic.TMP_PREFIX + "episode_000001.h5.abc123")
     stale.write_bytes(b"partial")
     assert finished_episodes(root) == {0} and open_dataset(root).episodes == [0]
     init_dataset(root, {"config": {"a": 1}, "seed": 7})  # resume
@@ -202,7 +212,11 @@ def test_summary_numbers(tmp_path):
     lap = s["modes"]["lap"]
     assert lap["frames"] == int((ds.mode == schema.MODE_CODES["lap"]).sum())
     assert lap["gated_frames"] == int(((ds.mode == 0) & ds.gate).sum())
-    assert s["plan_items"]["overtake_straight_stationary"] == {"episodes": 1, "frames": 100, "fraction": pytest.approx(1 / 3)}
+    assert s["plan_items"]["overtake_straight_stationary"] == {
+        "episodes": 1,
+        "frames": 100,
+        "fraction": pytest.approx(1 / 3),
+    }
     for k, name in enumerate(("steering", "throttle")):
         h = s["histograms"][name]
         assert sum(h["counts"]) == s["gated_frames"]
@@ -228,7 +242,7 @@ def test_synthetic_images_encode_labels(tmp_path):
     # The trainer's tests rely on this: labels are recoverable from pixels alone.
     make_synthetic_dataset(tmp_path, episodes=1, frames=40, image_size=32, seed=5)
     ds = open_dataset(tmp_path)
-    column = ds.images.mean(axis=(1, 3))                  # (N, W) mean brightness per column
+    column = ds.images.mean(axis=(1, 3))  # (N, W) mean brightness per column
     bar_x = column.argmax(axis=1)
     brightness = ds.images.max(axis=(1, 2, 3)).astype(float)
     assert np.corrcoef(bar_x, ds.labels[:, 0])[0, 1] > 0.99
@@ -241,8 +255,12 @@ def test_asking_for_more_episodes_grows_a_dataset_and_other_changes_name_their_k
     assert grown["config"]["episodes"] == 8
     assert json.loads((tmp_path / "dataset.json").read_text())["config"]["episodes"] == 8
     # Asking for fewer than were asked before records nothing new and shrinks nothing.
-    assert init_dataset(tmp_path, {"config": {"episodes": 4, "task": {"speed": 1.0, "lanes": 2}}, "seed": 0}
-                        )["config"]["episodes"] == 8
+    assert (
+        init_dataset(tmp_path, {"config": {"episodes": 4, "task": {"speed": 1.0, "lanes": 2}}, "seed": 0})["config"][
+            "episodes"
+        ]
+        == 8
+    )
     with pytest.raises(DatasetError, match=r"task\.speed: 1\.0 here, 0\.5 asked") as err:
         init_dataset(tmp_path, {"config": {"episodes": 9, "task": {"speed": 0.5, "lanes": 2}}, "seed": 0})
     listed = str(err.value).split("other settings (")[1].split(")")[0]
@@ -262,10 +280,18 @@ def test_a_second_writer_is_refused_with_the_holders_pid_and_a_dead_holder_leave
     with DatasetLock(tmp_path):  # released on exit
         pass
     # A holder killed with SIGKILL: the kernel drops its lock.
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from rc_testbed.data.lock import DatasetLock; "
-        f"DatasetLock({str(tmp_path)!r}).acquire(); print('held', flush=True); time.sleep(60)")],
-        stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import sys, time; from rc_testbed.data.lock import DatasetLock; "
+                f"DatasetLock({str(tmp_path)!r}).acquire(); print('held', flush=True); time.sleep(60)"
+            ),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(DatasetBusy, match=f"process {holder.pid}"):

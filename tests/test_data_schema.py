@@ -31,17 +31,17 @@ def test_column_table_is_consistent():
 @pytest.mark.parametrize(
     "column,bad",
     [
-        ("steering", lambda v: v.astype(np.float64)),                 # wrong dtype
+        ("steering", lambda v: v.astype(np.float64)),  # wrong dtype
         ("throttle", lambda v: np.where(np.arange(len(v)) == 3, np.float32(np.nan), v)),  # NaN label
-        ("steering", lambda v: v + np.float32(1.5)),                  # label outside [-1, 1]
-        ("pose", lambda v: v[:, :2].copy()),                          # wrong width
-        ("speed_mps", lambda v: v[:-1].copy()),                       # wrong length
-        ("images", lambda v: v[:, :8].copy()),                        # image height differs from car 0
-        ("gate", lambda v: v.astype(np.uint8)),                       # bool column as uint8
-        ("mode", lambda v: np.full_like(v, 200)),                     # unknown mode code
+        ("steering", lambda v: v + np.float32(1.5)),  # label outside [-1, 1]
+        ("pose", lambda v: v[:, :2].copy()),  # wrong width
+        ("speed_mps", lambda v: v[:-1].copy()),  # wrong length
+        ("images", lambda v: v[:, :8].copy()),  # image height differs from car 0
+        ("gate", lambda v: v.astype(np.uint8)),  # bool column as uint8
+        ("mode", lambda v: np.full_like(v, 200)),  # unknown mode code
         ("segment", lambda v: v[::-1].copy() + np.arange(len(v), dtype=np.int32)[::-1]),  # decreasing
-        ("time_s", lambda v: np.zeros_like(v)),                       # time not increasing
-        ("track", lambda v: np.full_like(v, np.inf)),                 # infinity
+        ("time_s", lambda v: np.zeros_like(v)),  # time not increasing
+        ("track", lambda v: np.full_like(v, np.inf)),  # infinity
     ],
 )
 def test_bad_car_column_is_named(episode, column, bad):
@@ -72,8 +72,13 @@ def test_bad_state_and_attrs(episode):
     with pytest.raises(ValueError, match="'qvel'"):
         schema.validate_episode(cars, state, attrs)
     cars, state, attrs = synthetic_episode(np.random.default_rng(0), 0, 20, 16)
-    for key, value, match in [("plan_item", None, "plan_item"), ("config", "x", "config"),
-                              ("seed", 1.5, "seed"), ("schema_version", 3, "set by the writer"), ("extra", object(), "extra")]:
+    for key, value, match in [
+        ("plan_item", None, "plan_item"),
+        ("config", "x", "config"),
+        ("seed", 1.5, "seed"),
+        ("schema_version", 3, "set by the writer"),
+        ("extra", object(), "extra"),
+    ]:
         bad = dict(attrs)
         if value is None:
             del bad[key]

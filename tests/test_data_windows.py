@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from rc_testbed.data import windows
+from rc_testbed.data import open_dataset, windows
 from rc_testbed.data.synthetic import make_synthetic_dataset
-from rc_testbed.data import open_dataset
 
 
 def _random_layout(rng):

@@ -12,8 +12,20 @@ from rc_testbed.deploy.metrics import cross_track_errors, lane_departures, lap_t
 from rc_testbed.deploy.policies import CallablePolicy, load_policy
 from rc_testbed.world.track import TrackConfig
 
-PER_TRIAL_KEYS = {"status", "success", "overtake_success", "collision", "off_track", "top_speed_kmh",
-                  "lane_departures", "mean_abs_cross_track_m", "laps", "lap_times_s", "duration_s", "seed"}
+PER_TRIAL_KEYS = {
+    "status",
+    "success",
+    "overtake_success",
+    "collision",
+    "off_track",
+    "top_speed_kmh",
+    "lane_departures",
+    "mean_abs_cross_track_m",
+    "laps",
+    "lap_times_s",
+    "duration_s",
+    "seed",
+}
 
 
 def test_loop_runs_at_exactly_25_hz_of_sim_time():
@@ -62,8 +74,13 @@ def test_results_schema_is_stable(tmp_path):
     assert tuple(results) == RESULT_KEYS
     for row in results["per_trial"]:
         assert set(row) == PER_TRIAL_KEYS
-    assert set(results["timing"]) == {"control_rate_sim_hz", "control_rate_wall_hz", "real_time_factor",
-                                      "policy_latency_ms", "loop_latency_ms"}
+    assert set(results["timing"]) == {
+        "control_rate_sim_hz",
+        "control_rate_wall_hz",
+        "real_time_factor",
+        "policy_latency_ms",
+        "loop_latency_ms",
+    }
     assert "| overtake_straight | expert | 2/2 |" in (tmp_path / "table.md").read_text()
 
 

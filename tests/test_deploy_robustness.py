@@ -8,19 +8,29 @@ import pytest
 from rc_testbed.deploy import robustness
 from rc_testbed.deploy.evaluate import EvalConfig
 from rc_testbed.deploy.robustness import (
-    CASES, Cell, RobustnessConfig, markdown, policy_label, robustness_matrix, run_robustness, summarise,
+    CASES,
+    Cell,
+    RobustnessConfig,
+    markdown,
+    policy_label,
+    robustness_matrix,
+    run_robustness,
+    summarise,
 )
 from rc_testbed.deploy.stats import format_rate, wilson_interval
 
 
-@pytest.mark.parametrize("k, n, low, high", [
-    # Hand-computed: centre (p + z^2/2n) / (1 + z^2/n), half-width z sqrt(p(1-p)/n + z^2/4n^2) / (1 + z^2/n).
-    (19, 20, 0.76387, 0.99112),
-    (16, 20, 0.58398, 0.91934),
-    (0, 10, 0.0, 0.27753),
-    (10, 10, 0.72247, 1.0),
-    (5, 10, 0.23659, 0.76341),
-])
+@pytest.mark.parametrize(
+    "k, n, low, high",
+    [
+        # Hand-computed: centre (p + z^2/2n) / (1 + z^2/n), half-width z sqrt(p(1-p)/n + z^2/4n^2) / (1 + z^2/n).
+        (19, 20, 0.76387, 0.99112),
+        (16, 20, 0.58398, 0.91934),
+        (0, 10, 0.0, 0.27753),
+        (10, 10, 0.72247, 1.0),
+        (5, 10, 0.23659, 0.76341),
+    ],
+)
 def test_wilson_interval_matches_hand_computed_references(k, n, low, high):
     assert wilson_interval(k, n) == pytest.approx((low, high), abs=1e-5)
 
@@ -91,8 +101,14 @@ def _results(successes, trials=20, collisions=0, off_track=0):
 def test_summarise_and_markdown_put_policy_expert_and_paper_side_by_side():
     a = Cell("overtake_straight/paper", "overtake_straight")
     b = Cell("lane_keep/delay_40ms", "lane_keep", latency_ms=40.0)
-    rows = summarise({("cnn3d_best", a): _results(18, collisions=2), ("cnn3d_best", b): _results(20),
-                      ("expert", a): _results(20), ("expert", b): _results(19, off_track=1)})
+    rows = summarise(
+        {
+            ("cnn3d_best", a): _results(18, collisions=2),
+            ("cnn3d_best", b): _results(20),
+            ("expert", a): _results(20),
+            ("expert", b): _results(19, off_track=1),
+        }
+    )
     assert rows[0]["wilson_low"] == pytest.approx(wilson_interval(18, 20)[0])
     assert rows[1]["latency_ms"] == 40.0 and rows[1]["variant"] == "delay_40ms"
     text = markdown(rows, "made by a test")
@@ -111,9 +127,15 @@ def fake_evaluate(monkeypatch):
     if "interface" not in EvalConfig.__dataclass_fields__:
         # Until EvalConfig gains the interface fields, stand in a subclass that has them.
         future = dataclasses.make_dataclass(
-            "EvalConfig", [("interface", str, "paper"), ("latency_ms", float | None, None),
-                           ("task_kwargs", dict, dataclasses.field(default_factory=dict))],
-            bases=(EvalConfig,), frozen=True)
+            "EvalConfig",
+            [
+                ("interface", str, "paper"),
+                ("latency_ms", float | None, None),
+                ("task_kwargs", dict, dataclasses.field(default_factory=dict)),
+            ],
+            bases=(EvalConfig,),
+            frozen=True,
+        )
         monkeypatch.setattr(robustness, "EvalConfig", future)
     calls = []
 

@@ -19,7 +19,7 @@ def test_vec_arena_shapes_and_auto_reset():
     states = envs.reset()
     assert states.shape == (2, 4) and states.dtype == np.float32
     finished_all = []
-    for step in range(10):
+    for _ in range(10):
         states, next_states, rewards, terminals, finished = envs.step([1, 1])
         assert next_states.shape == states.shape == (2, 4) and rewards.shape == terminals.shape == (2,)
         finished_all += finished
@@ -66,8 +66,15 @@ def test_interrupted_training_keeps_agent_and_logs(tmp_path, monkeypatch):
         return real_step(self, actions)
 
     monkeypatch.setattr(VecArena, "step", step_then_ctrl_c)
-    config = DQNConfig(frames=10_000, observe_frames=100, n_envs=2, hidden=(16,), eval_every=10_000,
-                       checkpoint_every=10_000, task_kwargs={"n_obstacles": 0, "other_car": False})
+    config = DQNConfig(
+        frames=10_000,
+        observe_frames=100,
+        n_envs=2,
+        hidden=(16,),
+        eval_every=10_000,
+        checkpoint_every=10_000,
+        task_kwargs={"n_obstacles": 0, "other_car": False},
+    )
     summary = train(config, tmp_path, log=lambda *_: None)
     assert summary["interrupted"] and summary["frames"] == 600
     assert not (tmp_path / "final.pt").exists()

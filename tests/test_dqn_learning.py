@@ -15,23 +15,44 @@ TASK = {"n_obstacles": 0, "other_car": False}
 
 def short_config(seed: int = 0) -> DQNConfig:
     return DQNConfig(
-        frames=4000, observe_frames=500, n_envs=4, hidden=(64, 64), lr=1e-3, target_update_every=200,
-        epsilon_decay_frames=2000, eval_every=2000, eval_episodes=2, eval_time_limit_s=8.0,
-        checkpoint_every=2000, loss_window=100, seed=seed, task_kwargs=TASK,
+        frames=4000,
+        observe_frames=500,
+        n_envs=4,
+        hidden=(64, 64),
+        lr=1e-3,
+        target_update_every=200,
+        epsilon_decay_frames=2000,
+        eval_every=2000,
+        eval_episodes=2,
+        eval_time_limit_s=8.0,
+        checkpoint_every=2000,
+        loss_window=100,
+        seed=seed,
+        task_kwargs=TASK,
     )
 
 
 @pytest.mark.slow
 def test_short_training_beats_random(tmp_path):
     summary = train(short_config(), tmp_path)
-    for name in ("config.json", "loss.csv", "episodes.csv", "eval.csv", "final.pt", "ckpt_002000.pt",
-                 "loss.png", "distance.png", "eval.png"):
+    for name in (
+        "config.json",
+        "loss.csv",
+        "episodes.csv",
+        "eval.csv",
+        "final.pt",
+        "ckpt_002000.pt",
+        "loss.png",
+        "distance.png",
+        "eval.png",
+    ):
         assert (tmp_path / name).exists(), name
     assert json.loads((tmp_path / "config.json").read_text())["hidden"] == [64, 64]
     assert summary["frames"] == 4000
     agent = DQNAgent.load(tmp_path / "final.pt")
-    scores = score_policies({"dqn": agent.greedy, "random": RandomPolicy()}, range(500, 508),
-                            task_kwargs=TASK, time_limit_s=10.0)
+    scores = score_policies(
+        {"dqn": agent.greedy, "random": RandomPolicy()}, range(500, 508), task_kwargs=TASK, time_limit_s=10.0
+    )
     dqn, rnd = scores["dqn"].distances, scores["random"].distances
     # Random jitters into a wall after ~5 m; a learnt policy drives on (a wide margin, so not flaky).
     assert np.median(dqn) > 1.5 * np.median(rnd), (dqn, rnd)

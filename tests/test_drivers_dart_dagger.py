@@ -1,8 +1,8 @@
 """DART noise and DAgger relabelling around the scripted experts."""
 
 import numpy as np
-
 from drivers_harness import run
+
 from rc_testbed.drivers.dagger import DaggerMix, dagger_labels
 from rc_testbed.drivers.dart import DART
 from rc_testbed.drivers.lane_keeper import LaneKeeper
@@ -40,8 +40,9 @@ def test_dart_around_the_stateful_overtaker_keeps_its_labels():
     own = lane_center_offset(TRACK, LANE_OUTER)
     dart = DART(OvertakeDriver(TRACK, LANE_OUTER), 0.05, 0.05)
     log = run([dart, Leader(TRACK, LANE_OUTER, 0.5)], [(17.5, own, 5.0), (24.5, own, 3.0)], 6.0, seed=1)
-    relabelled = dagger_labels(OvertakeDriver(TRACK, LANE_OUTER), [r[0] for r in log.states],
-                               [[r[1]] for r in log.states], log.times_s)
+    relabelled = dagger_labels(
+        OvertakeDriver(TRACK, LANE_OUTER), [r[0] for r in log.states], [[r[1]] for r in log.states], log.times_s
+    )
     np.testing.assert_array_equal(relabelled[:, 0], log.out(0, "label_steering"))
     np.testing.assert_array_equal(relabelled[:, 1], log.out(0, "label_throttle"))
     assert "pass" in set(log.out(0, "phase"))

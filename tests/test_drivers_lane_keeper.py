@@ -2,13 +2,20 @@
 
 import numpy as np
 import pytest
-
 from drivers_harness import run
+
 from rc_testbed.drivers.lane_keeper import LaneKeeper
 from rc_testbed.drivers.leader import Leader, Stationary
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M
-from rc_testbed.world.track import (LANE_INNER, LANE_OUTER, TrackConfig, in_lane, lane_center_offset,
-                                    progress_delta, segment_kind)
+from rc_testbed.world.track import (
+    LANE_INNER,
+    LANE_OUTER,
+    TrackConfig,
+    in_lane,
+    lane_center_offset,
+    progress_delta,
+    segment_kind,
+)
 
 TRACK = TrackConfig()
 GRIP_MPS2 = 9.0  # tyre friction 1.0 on a flat floor
@@ -43,9 +50,11 @@ def test_lane_keeper_laps_in_lane(car, lane):
     assert np.abs(log.series(car, "heading_error_rad")[lap]).max() < 0.2  # no slide
     out = log.outputs
     assert all(o[car].gate and o[car].mode == "lap" for o in out)
-    print(f"\nlane keeper car{car} lane{lane}: lap {lap_ticks * 0.04:.2f} s, top {v[lap].max():.2f} m/s, "
-          f"corner min {v[lap][corner].min():.2f} m/s, max |e| "
-          f"{np.abs(d[lap] - lane_center_offset(TRACK, lane)).max():.3f} m, max a_lat {a_lat.max():.2f} m/s^2")
+    print(
+        f"\nlane keeper car{car} lane{lane}: lap {lap_ticks * 0.04:.2f} s, top {v[lap].max():.2f} m/s, "
+        f"corner min {v[lap][corner].min():.2f} m/s, max |e| "
+        f"{np.abs(d[lap] - lane_center_offset(TRACK, lane)).max():.3f} m, max a_lat {a_lat.max():.2f} m/s^2"
+    )
 
 
 def test_leader_drives_at_its_fraction_and_stationary_stays_put():

@@ -2,14 +2,23 @@
 
 import numpy as np
 import pytest
-
 from drivers_harness import CONTROL_DT_S, run
+
 from rc_testbed.drivers.leader import Leader, Stationary
 from rc_testbed.drivers.overtake import OvertakeConfig, OvertakeDriver, bumper_gap_m
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M
-from rc_testbed.world.track import (LANE_INNER, LANE_OUTER, TrackConfig, corner_midpoints, in_lane,
-                                    lane_center_offset, on_track, progress_delta, segment_kind,
-                                    straight_midpoints)
+from rc_testbed.world.track import (
+    LANE_INNER,
+    LANE_OUTER,
+    TrackConfig,
+    corner_midpoints,
+    in_lane,
+    lane_center_offset,
+    on_track,
+    progress_delta,
+    segment_kind,
+    straight_midpoints,
+)
 
 TRACK = TrackConfig()
 STRAIGHT = straight_midpoints(TRACK)["top"]
@@ -41,8 +50,12 @@ def test_overtake(name, fraction, lane, s_other, gap, where):
     own = lane_center_offset(TRACK, lane)
     other = Stationary() if fraction is None else Leader(TRACK, lane, fraction, reference_speed_mps=6.0)
     v_other = 0.0 if fraction is None else 6.0 * fraction
-    log = run([OvertakeDriver(TRACK, lane), other], [(s_other - gap, own, 5.0), (s_other, own, v_other)],
-              duration_s=16.0, stop=_settled)
+    log = run(
+        [OvertakeDriver(TRACK, lane), other],
+        [(s_other - gap, own, 5.0), (s_other, own, v_other)],
+        duration_s=16.0,
+        stop=_settled,
+    )
     phases = np.array([row[0].phase for row in log.outputs])
     d0, v0, s0 = (log.series(0, a) for a in ("lateral_m", "speed_mps", "s_m"))
     s1, d1 = log.series(1, "s_m"), log.series(1, "lateral_m")
@@ -71,17 +84,22 @@ def test_overtake(name, fraction, lane, s_other, gap, where):
     centre_distance = np.hypot(log.series(0, "x_m") - log.series(1, "x_m"), log.series(0, "y_m") - log.series(1, "y_m"))
     alongside = np.abs(rel) < 0.48 + 0.3  # footprints overlap along the track, with a margin
     duration = manoeuvre.sum() * CONTROL_DT_S
-    print(f"\n{name}: pass {duration:.2f} s (change {first[0] * CONTROL_DT_S:.2f} s), top {v0[manoeuvre].max():.2f} m/s, "
-          f"min centre distance {centre_distance[manoeuvre].min():.2f} m, "
-          f"min lateral separation alongside {np.abs(d0 - d1)[alongside].min():.2f} m, "
-          f"overtaken at s={s0[cross]:.1f} ({where})")
+    print(
+        f"\n{name}: pass {duration:.2f} s (change {first[0] * CONTROL_DT_S:.2f} s), top {v0[manoeuvre].max():.2f} m/s, "
+        f"min centre distance {centre_distance[manoeuvre].min():.2f} m, "
+        f"min lateral separation alongside {np.abs(d0 - d1)[alongside].min():.2f} m, "
+        f"overtaken at s={s0[cross]:.1f} ({where})"
+    )
 
 
 def test_follows_without_passing_when_not_allowed():
     config = OvertakeConfig(allow_pass=False)
     own = lane_center_offset(TRACK, LANE_INNER)
-    log = run([OvertakeDriver(TRACK, LANE_INNER, config), Leader(TRACK, LANE_INNER, 0.6)],
-              [(STRAIGHT - 16.0, own, 5.0), (STRAIGHT, own, 3.5)], duration_s=10.0)
+    log = run(
+        [OvertakeDriver(TRACK, LANE_INNER, config), Leader(TRACK, LANE_INNER, 0.6)],
+        [(STRAIGHT - 16.0, own, 5.0), (STRAIGHT, own, 3.5)],
+        duration_s=10.0,
+    )
     phases = [row[0].phase for row in log.outputs]
     gaps = np.array([bumper_gap_m(TRACK, row[0], row[1]) for row in log.states])
     assert "follow" in phases and not set(phases) & set(MANOEUVRE)

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from drivers_harness import run
+
 from rc_testbed.drivers.lane_keeper import LaneKeeper, LaneKeeperConfig
 from rc_testbed.drivers.recovery import LARGE, SMALL, OscillatingRecovery, RecoveryConfig
 from rc_testbed.world.track import LANE_INNER, LANE_OUTER, TrackConfig, lane_center_offset, on_track
@@ -50,9 +50,11 @@ def test_gate_is_exactly_the_return_to_lane_frames(lane):
     assert all(config.small_offset_m[0] <= w.amplitude_m <= config.large_offset_m[1] for w in driver.swerves)
     assert on_track(TRACK, log.series(0, "lateral_m")).all()
     assert np.all(log.out(0, "mode") == "recovery")
-    print(f"\nrecovery lane{lane}: gated {gate.mean():.3f} of {gate.size} frames, "
-          f"{sum(w.size == SMALL for w in driver.swerves)} small / {sum(w.size == LARGE for w in driver.swerves)} "
-          f"large swerves, max |e| {np.abs(e).max():.2f} m")
+    print(
+        f"\nrecovery lane{lane}: gated {gate.mean():.3f} of {gate.size} frames, "
+        f"{sum(w.size == SMALL for w in driver.swerves)} small / {sum(w.size == LARGE for w in driver.swerves)} "
+        f"large swerves, max |e| {np.abs(e).max():.2f} m"
+    )
 
 
 def test_recovery_is_seeded_by_reset_only():

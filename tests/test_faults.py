@@ -26,15 +26,28 @@ from rc_testbed.data.synthetic import make_synthetic_dataset
 from rc_testbed.data.writer import finished_episodes
 
 RC = [sys.executable, "-m", "rc_testbed"]
-COLLECT = ["collect", "--episodes", "3", "--episode-seconds", "1.6", "--seed", "7", "--plan", "laps",
-           "--no-progress", "--image-size", "64"]
+COLLECT = [
+    "collect",
+    "--episodes",
+    "3",
+    "--episode-seconds",
+    "1.6",
+    "--seed",
+    "7",
+    "--plan",
+    "laps",
+    "--no-progress",
+    "--image-size",
+    "64",
+]
 TRAIN = ["train", "--arch", "cnn2d", "--device", "cpu", "--batch-size", "32", "--no-augment"]
 
 
 def _start(args, **kwargs) -> subprocess.Popen:
     # Own process group: a SIGINT to it is what Ctrl-C in a terminal sends.
-    return subprocess.Popen([*RC, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, **kwargs)
+    return subprocess.Popen(
+        [*RC, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, **kwargs
+    )
 
 
 def _run(args, timeout=600) -> subprocess.CompletedProcess:
@@ -158,9 +171,14 @@ def _small_tmpfs(tmp_path: Path) -> Path:
 
 def _in_small_tmpfs(mount: Path, size: str, args: list[str]) -> subprocess.CompletedProcess:
     mount.mkdir(exist_ok=True)
-    command = " ".join([f"mount -t tmpfs -o size={size} tmpfs {mount} &&",
-                        *[_quote(a) for a in [*RC, *args]], "; status=$?;",
-                        f"ls -aR {mount} > {mount}.listing; exit $status"])
+    command = " ".join(
+        [
+            f"mount -t tmpfs -o size={size} tmpfs {mount} &&",
+            *[_quote(a) for a in [*RC, *args]],
+            "; status=$?;",
+            f"ls -aR {mount} > {mount}.listing; exit $status",
+        ]
+    )
     return subprocess.run(["unshare", "-m", "sh", "-c", command], capture_output=True, text=True, timeout=600)
 
 
@@ -179,8 +197,9 @@ def test_a_full_disk_is_one_clear_line_and_leaves_no_temporary(tmp_path):
     assert ".tmp-" not in listing and "dataset.json" in listing
 
     data = make_synthetic_dataset(tmp_path / "synthetic", episodes=3, frames=30, image_size=64, seed=1)
-    result = _in_small_tmpfs(mount, "300k", [*TRAIN, "--data", str(data), "--out", str(mount / "run"),
-                                             "--epochs", "1", "--arch", "cnn3d"])
+    result = _in_small_tmpfs(
+        mount, "300k", [*TRAIN, "--data", str(data), "--out", str(mount / "run"), "--epochs", "1", "--arch", "cnn3d"]
+    )
     assert result.returncode == 2, result.stderr
     _assert_one_line_error(result.stderr, "train", "no space left")
     assert ".tmp-" not in Path(f"{mount}.listing").read_text()
@@ -213,8 +232,21 @@ def test_sigkill_during_training_keeps_the_last_checkpoint_and_resume_finishes(t
 @pytest.mark.render
 def test_sigkill_during_evaluation_leaves_no_half_results(tmp_path):
     out = tmp_path / "eval"
-    args = ["evaluate", "--policy", "expert", "--task", "lane_keep", "--trials", "2", "--trial-seconds", "2",
-            "--out", str(out), "--no-video", "--no-progress"]
+    args = [
+        "evaluate",
+        "--policy",
+        "expert",
+        "--task",
+        "lane_keep",
+        "--trials",
+        "2",
+        "--trial-seconds",
+        "2",
+        "--out",
+        str(out),
+        "--no-video",
+        "--no-progress",
+    ]
     process = _start(args)
     time.sleep(random.Random(5).uniform(3.0, 8.0))
     os.kill(process.pid, signal.SIGKILL)

@@ -28,8 +28,12 @@ def _inside(points: np.ndarray, forward, up, extents) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         a, b = x / z, y / z
     return (
-        (z > NEAR) & (z < FAR)
-        & (a > extents[:, :1]) & (a < extents[:, 1:2]) & (b > extents[:, 2:3]) & (b < extents[:, 3:4])
+        (z > NEAR)
+        & (z < FAR)
+        & (a > extents[:, :1])
+        & (a < extents[:, 1:2])
+        & (b > extents[:, 2:3])
+        & (b < extents[:, 3:4])
     )
 
 
@@ -102,7 +106,7 @@ def _cluttered_scene() -> mujoco.MjModel:
           <camera name="eye" pos="0 0 0"/>
           <geom type="box" size="0.1 0.1 0.05" pos="0 -0.2 0" rgba="0.8 0.2 0.2 1"/>
         </body>
-        {''.join(geoms)}
+        {"".join(geoms)}
       </worldbody>
     </mujoco>"""
     return mujoco.MjModel.from_xml_string(xml)
@@ -161,7 +165,9 @@ def test_culling_switches_off_with_shadows_and_leaves_the_scene_as_built():
         cam.render(data)
         types_after = [g.type for g in cam._scene.geoms[: cam._scene.ngeom]]
         reference = mujoco.MjvScene(model, maxgeom=1000)
-        mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, cam._camera, mujoco.mjtCatBit.mjCAT_ALL, reference)
+        mujoco.mjv_updateScene(
+            model, data, mujoco.MjvOption(), None, cam._camera, mujoco.mjtCatBit.mjCAT_ALL, reference
+        )
         assert types_after == [g.type for g in reference.geoms[: reference.ngeom]]
 
 

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rc_testbed.fisheye import FisheyeLens
-from rc_testbed.fisheye import cube
+from rc_testbed.fisheye import FisheyeLens, cube
 
 
 def _random_dirs(n: int, theta_max: float, seed: int = 0) -> np.ndarray:

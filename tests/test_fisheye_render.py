@@ -62,7 +62,7 @@ def _marker_scene(theta_offset_deg: float = 0.0) -> mujoco.MjModel:
       <worldbody>
         <camera name="eye" pos="0 0 0" euler="{euler}"/>
         <camera name="eye2" pos="0 0 0" euler="0 90 0"/>
-        {''.join(spheres)}
+        {"".join(spheres)}
       </worldbody>
     </mujoco>"""
     return mujoco.MjModel.from_xml_string(xml)
@@ -106,9 +106,12 @@ def test_uniform_surroundings_render_without_seams():
     walls = "".join(
         f'<geom type="box" size="{sx} {sy} {sz}" pos="{px} {py} {pz}" material="glow" rgba="0.6 0.4 0.2 1"/>'
         for sx, sy, sz, px, py, pz in [
-            (0.1, 3, 3, 2, 0, 0), (0.1, 3, 3, -2, 0, 0),
-            (3, 0.1, 3, 0, 2, 0), (3, 0.1, 3, 0, -2, 0),
-            (3, 3, 0.1, 0, 0, 2), (3, 3, 0.1, 0, 0, -2),
+            (0.1, 3, 3, 2, 0, 0),
+            (0.1, 3, 3, -2, 0, 0),
+            (3, 0.1, 3, 0, 2, 0),
+            (3, 0.1, 3, 0, -2, 0),
+            (3, 3, 0.1, 0, 0, 2),
+            (3, 3, 0.1, 0, 0, -2),
         ]
     )
     model = mujoco.MjModel.from_xml_string(f"""

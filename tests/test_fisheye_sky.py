@@ -94,7 +94,9 @@ def _scene(sky_xml: str) -> mujoco.MjModel:
     </mujoco>""")
 
 
-GRADIENT = '<texture type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.15 0.15 0.18" width="128" height="128"/>'
+GRADIENT = (
+    '<texture type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.15 0.15 0.18" width="128" height="128"/>'
+)
 
 
 def _roll(rot: np.ndarray, roll_rad: float) -> np.ndarray:
@@ -147,7 +149,9 @@ def test_black_geometry_in_front_of_the_sky_stays_black():
 
 @pytest.mark.render
 def test_uniform_sky_has_no_seams():
-    model = _scene('<texture type="skybox" builtin="flat" rgb1="0.3 0.5 0.7" rgb2="0.3 0.5 0.7" width="32" height="32"/>')
+    model = _scene(
+        '<texture type="skybox" builtin="flat" rgb1="0.3 0.5 0.7" rgb2="0.3 0.5 0.7" width="32" height="32"/>'
+    )
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     _point(model, data, "eye", sky.level_mount(0.4, 1.2))

@@ -80,7 +80,9 @@ def test_quality_changes_the_image():
 def test_doctor_prints_backend_and_speeds():
     out = subprocess.run(
         [sys.executable, "-m", "rc_testbed", "doctor", "--seconds", "0.2"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert out.returncode == 0, out.stderr
     for key in ("MUJOCO_GL back end", "GL renderer", "hardware", "mujoco version", "fisheye 185 deg", "pinhole"):

@@ -36,8 +36,9 @@ def test_every_data_file_matches_a_package_data_pattern():
             if path.is_dir() or path.suffix in (".py", ".pyc") or "__pycache__" in path.parts:
                 continue
             owner = ".".join((package, *path.parent.relative_to(folder).parts))
-            assert any(path.match(pattern) for pattern in patterns.get(owner, [])), \
+            assert any(path.match(pattern) for pattern in patterns.get(owner, [])), (
                 f"{path.relative_to(REPO)} would be left out of the wheel: add it to package-data[{owner!r}]"
+            )
 
 
 def test_the_package_reads_its_data_through_importlib_resources():
@@ -52,8 +53,12 @@ def test_the_package_reads_its_data_through_importlib_resources():
 
 # The environment is reused between runs (installing torch's CUDA build takes minutes);
 # each run reinstalls the freshly built wheel into it.
-SMOKE_VENV = Path(os.environ.get("RC_TESTBED_SMOKE_VENV",
-                                 Path.home() / ".cache" / "rc_testbed" / f"wheel-smoke-py{sys.version_info[0]}{sys.version_info[1]}"))
+SMOKE_VENV = Path(
+    os.environ.get(
+        "RC_TESTBED_SMOKE_VENV",
+        Path.home() / ".cache" / "rc_testbed" / f"wheel-smoke-py{sys.version_info[0]}{sys.version_info[1]}",
+    )
+)
 
 
 @pytest.mark.slow
@@ -65,11 +70,19 @@ def test_the_built_wheel_works_in_a_clean_environment_outside_the_checkout(tmp_p
     # Built from a copy: setuptools keeps build/ in the source tree, and a stale build/lib
     # could slip files that no longer exist into the wheel.
     source = tmp_path / "source"
-    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "runs", "build", "*.egg-info", "__pycache__", ".pytest_cache", "docs"))
+    shutil.copytree(
+        REPO,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "runs", "build", "*.egg-info", "__pycache__", ".pytest_cache", "docs"
+        ),
+    )
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(source)],
-                   check=True, cwd=tmp_path)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(source)],
+        check=True,
+        cwd=tmp_path,
+    )
     wheel = next(wheels.glob("rc_testbed-*.whl"))
     python = SMOKE_VENV / "bin" / "python"
     if not python.exists():
@@ -81,7 +94,13 @@ def test_the_built_wheel_works_in_a_clean_environment_outside_the_checkout(tmp_p
     run_dir = tmp_path / "elsewhere"
     run_dir.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "RC_TESTBED_PRELOAD_TRITON")}
-    result = subprocess.run([str(python), str(REPO / "tools" / "smoke_installed.py")], cwd=run_dir, env=env,
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [str(python), str(REPO / "tools" / "smoke_installed.py")],
+        cwd=run_dir,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, f"exit {result.returncode}\n{result.stdout}\n{result.stderr[-3000:]}"
     assert "smoke ok" in result.stdout

@@ -18,8 +18,14 @@ def test_round_trip_bit_for_bit(tmp_path, arch):
     model(x).sum().backward()
     opt.step()
     path = tmp_path / "ckpt.pt"
-    save_checkpoint(path, model, train_config=TrainConfig(policy=config), epoch=4, optimizer=opt,
-                    extra={"best_val": 0.5, "history": {"val_loss": [1.0, 0.5]}})
+    save_checkpoint(
+        path,
+        model,
+        train_config=TrainConfig(policy=config),
+        epoch=4,
+        optimizer=opt,
+        extra={"best_val": 0.5, "history": {"val_loss": [1.0, 0.5]}},
+    )
     raw = torch.load(path, weights_only=True)  # primitives and tensors only
     assert raw["epoch"] == 4 and raw["config"]["arch"] == arch
     loaded, ckpt = load_model(path)
@@ -48,7 +54,10 @@ def test_wrong_shape_error_lists_tensors(tmp_path):
     path = tmp_path / "c.pt"
     save_checkpoint(path, build(preset("cnn2d")))
     narrow = build(dataclasses.replace(preset("cnn2d"), widths=(8, 8, 8, 8, 8)))
-    with pytest.raises(CheckpointMismatch, match=r"widths \[12.*widths \[8.*convs\.0\.weight: checkpoint \(12, 3, 5, 5\) vs model \(8, 3, 5, 5\)"):
+    with pytest.raises(
+        CheckpointMismatch,
+        match=r"widths \[12.*widths \[8.*convs\.0\.weight: checkpoint \(12, 3, 5, 5\) vs model \(8, 3, 5, 5\)",
+    ):
         load_weights(narrow, path)
 
 

@@ -15,7 +15,19 @@ def data_dir(tmp_path_factory):
 @pytest.mark.slow
 def test_train_resume_table1_and_saliency_commands(data_dir, tmp_path, capsys):
     run = tmp_path / "run"
-    base = ["train", "--data", str(data_dir), "--arch", "cnn2d", "--out", str(run), "--device", "cpu", "--batch-size", "32"]
+    base = [
+        "train",
+        "--data",
+        str(data_dir),
+        "--arch",
+        "cnn2d",
+        "--out",
+        str(run),
+        "--device",
+        "cpu",
+        "--batch-size",
+        "32",
+    ]
     assert main(base + ["--epochs", "1"]) == 0
     assert main(base + ["--epochs", "1", "--resume"]) == 0  # finished run: resume only re-evaluates
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

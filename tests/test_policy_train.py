@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from rc_testbed.data.episodes import dagger_episode_index, episode_source, is_collected
 from rc_testbed.data.synthetic import make_synthetic_dataset
 from rc_testbed.policy import PolicyConfig, TrainConfig
 from rc_testbed.policy.arrays import ArrayDataset, synthetic_arrays
@@ -83,8 +84,14 @@ def test_resume_matches_uninterrupted_run(tmp_path):
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert resumed["history"] == full["history"]
     with pytest.raises(ValueError, match="another config"):
-        train(TrainConfig(policy=tiny("lrcn"), epochs=3, batch_size=8, seed=5), ds, tmp_path / "cut",
-              device="cpu", verbose=False, resume=True)
+        train(
+            TrainConfig(policy=tiny("lrcn"), epochs=3, batch_size=8, seed=5),
+            ds,
+            tmp_path / "cut",
+            device="cpu",
+            verbose=False,
+            resume=True,
+        )
 
 
 def test_same_seed_same_weights(tmp_path):
@@ -135,11 +142,23 @@ def test_split_by_episode():
 def test_split_of_collected_episodes_survives_dagger_rounds():
     collected = list(range(80))
     before = split_episodes(collected, 0.2, seed=0)
-    rounds = list(range(5000, 5040)) + list(range(5500, 5520))  # DAgger rounds 1 and 2
-    train_eps, val_eps = split_episodes(collected + rounds, 0.2, seed=0)
-    assert [e for e in val_eps if e < 5000] == before[1]  # no collected episode changes side
-    assert len([e for e in val_eps if 5000 <= e < 5500]) == 8 and len([e for e in val_eps if e >= 5500]) == 4
-    assert sorted(train_eps + val_eps) == collected + rounds
+    round_1 = [dagger_episode_index(1, k) for k in range(40)]
+    round_2 = [dagger_episode_index(2, k) for k in range(20)]
+    train_eps, val_eps = split_episodes(collected + round_1 + round_2, 0.2, seed=0)
+    assert [e for e in val_eps if is_collected(e)] == before[1]  # no collected episode changes side
+    assert len(set(val_eps) & set(round_1)) == 8 and len(set(val_eps) & set(round_2)) == 4
+    assert sorted(train_eps + val_eps) == collected + round_1 + round_2
+
+
+def test_an_episodes_source_is_read_from_its_stored_attributes():
+    # What the episode says wins over where its index lies (a renumbered or merged dataset).
+    assert episode_source(7, {"config": {"dagger": {"round": 3}}}) == 3
+    assert episode_source(dagger_episode_index(2, 0), {"config": {"collect": {}}}) == 0
+    assert episode_source(dagger_episode_index(2, 5)) == 2 and episode_source(12) == 0
+    round_3 = {e: {"config": {"dagger": {"round": 3}}} for e in range(100, 110)}
+    collected = {e: {"config": {"collect": {}}} for e in range(10)}
+    _, val_eps = split_episodes(list(collected) + list(round_3), 0.2, seed=0, episode_attrs={**collected, **round_3})
+    assert len([e for e in val_eps if e in round_3]) == 2 and len([e for e in val_eps if e in collected]) == 2
 
 
 def test_lr_schedule_one_cycle():
@@ -164,8 +183,15 @@ def test_init_from_starts_at_the_checkpoints_weights_and_refuses_another_network
     train(first, data_dir, tmp_path / "first", device="cpu", verbose=False)
     start = load_checkpoint(tmp_path / "first" / "best.pt")["model"]
     # A learning rate too small to move the weights: fine-tuning must begin where `first` ended.
-    tuned = TrainConfig(policy=tiny("cnn2d"), epochs=1, batch_size=16, lr=1e-12, augment=False, seed=5,
-                        init_from=str(tmp_path / "first" / "best.pt"))
+    tuned = TrainConfig(
+        policy=tiny("cnn2d"),
+        epochs=1,
+        batch_size=16,
+        lr=1e-12,
+        augment=False,
+        seed=5,
+        init_from=str(tmp_path / "first" / "best.pt"),
+    )
     train(tuned, data_dir, tmp_path / "tuned", device="cpu", verbose=False)
     after = load_checkpoint(tmp_path / "tuned" / "checkpoint.pt")["model"]
     fresh = TrainConfig(policy=tiny("cnn2d"), epochs=1, batch_size=16, lr=1e-12, augment=False, seed=5)
@@ -176,7 +202,8 @@ def test_init_from_starts_at_the_checkpoints_weights_and_refuses_another_network
             torch.testing.assert_close(after[name], weight, rtol=0, atol=1e-6)
     assert any(not torch.allclose(scratch[k], start[k]) for k in start if start[k].is_floating_point())
 
-    other = TrainConfig(policy=tiny("cnn2d", hidden=32), epochs=1, batch_size=16,
-                        init_from=str(tmp_path / "first" / "best.pt"))
+    other = TrainConfig(
+        policy=tiny("cnn2d", hidden=32), epochs=1, batch_size=16, init_from=str(tmp_path / "first" / "best.pt")
+    )
     with pytest.raises(ValueError, match="--init"):
         train(other, data_dir, tmp_path / "other", device="cpu", verbose=False)

@@ -7,8 +7,8 @@ import pytest
 
 from rc_testbed.data import open_dataset
 from rc_testbed.data.synthetic import make_synthetic_dataset
-from rc_testbed.policy.config import PolicyConfig, preset
 from rc_testbed.data.view import FORWARD_CROP, FULL_FRAME, crop_box, prepare_frame
+from rc_testbed.policy.config import PolicyConfig, preset
 
 
 def test_forward_crop_keeps_native_resolution_at_80px():

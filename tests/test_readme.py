@@ -60,3 +60,14 @@ def test_the_schemas_reading_snippet_reads_a_dataset_without_rc_testbed(tmp_path
     code = "import sys; sys.modules['rc_testbed'] = None  # the snippet must not need it\n" + code
     result = _run(_with_postcondition(code), tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
+
+
+def test_the_readmes_config_file_example_is_a_valid_collect_config(tmp_path):
+    from rc_testbed.cli import build_parser, config_file
+
+    blocks = re.compile(r"^```toml\n(.*?)^```", re.S | re.M).findall((REPO / "README.md").read_text())
+    assert blocks
+    (tmp_path / "collect.toml").write_text(blocks[0])
+    argv = ["collect", "--out", "DS", "--config", str(tmp_path / "collect.toml")]
+    args = config_file.apply(build_parser().parse_args(argv), argv)
+    assert args.episodes == 80 and args.demo_noise == 0.1 and "speed_ratio" in args.task_kwargs

@@ -46,7 +46,7 @@ def test_mask_peaks_in_the_only_region_that_matters():
     for m in mask[:, 0]:
         inside = m[y0:y1, x0:x1]
         far = m.clone()
-        far[y0 - k:y1 + k, x0 - k:x1 + k] = 0
+        far[y0 - k : y1 + k, x0 - k : x1 + k] = 0
         assert inside.max() == 1.0 and far.max() == 0.0
         assert inside.sum() > 0.8 * m.sum()
         peak = np.unravel_index(int(m.argmax()), m.shape)
@@ -97,11 +97,20 @@ def test_trained_policy_looks_at_the_label_bar(tmp_path):
     from rc_testbed.policy import TrainConfig
     from rc_testbed.policy.train import train
 
-    ds = open_dataset(make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=50, image_size=32, seed=0), image_size=80)
+    ds = open_dataset(
+        make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=50, image_size=32, seed=0), image_size=80
+    )
     # Whole frames, explicitly: the label bar may lie anywhere in the frame.
     # lr set here: the test is about saliency, not about the training defaults.
-    config = TrainConfig(policy=dataclasses.replace(preset("cnn2d"), dropout=0.0, crop=(0, 1, 0, 1)), epochs=6, batch_size=16, lr=2e-3,
-                         augment=False, seed=0, num_threads=1)
+    config = TrainConfig(
+        policy=dataclasses.replace(preset("cnn2d"), dropout=0.0, crop=(0, 1, 0, 1)),
+        epochs=6,
+        batch_size=16,
+        lr=2e-3,
+        augment=False,
+        seed=0,
+        num_threads=1,
+    )
     train(config, ds, tmp_path / "run", device="cpu", verbose=False)
     trained, _ = load_model(tmp_path / "run" / "checkpoint.pt")
     torch.manual_seed(0)

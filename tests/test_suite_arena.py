@@ -119,7 +119,7 @@ def test_recover_by_reversing_when_crashes_do_not_end():
 def test_immobilized_after_standing_still():
     env = _env(n_obstacles=0, other_car=False, immobilized_after_s=1.0)
     env.reset()
-    for step in range(40):
+    for step in range(40):  # noqa: B007 (read after the loop)
         ts = env.step([0.0, 0.0])
         if ts.last():
             break

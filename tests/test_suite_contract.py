@@ -151,9 +151,14 @@ def test_randomisation_groups_perturb_only_their_own_parameters():
         env = suite.load("track", "lane_keep", task_kwargs={"random": 5, "randomization": randomization})
         env.reset()
         m, task = env.physics.model, env.task
-        return {"friction": m.geom_friction[:, 0].copy(), "light": m.light_diffuse.copy(),
-                "cam": m.cam_pos.copy(), "gain": env.physics.fleet.drive[0].motor_gain,
-                "delay": task.interface_profile.mean_delay_s(), "draws": task.randomization_draws}
+        return {
+            "friction": m.geom_friction[:, 0].copy(),
+            "light": m.light_diffuse.copy(),
+            "cam": m.cam_pos.copy(),
+            "gain": env.physics.fleet.drive[0].motor_gain,
+            "delay": task.interface_profile.mean_delay_s(),
+            "draws": task.randomization_draws,
+        }
 
     nominal, everything = episode(False), episode(True)
     camera, actuators = episode("camera"), episode(["actuators"])

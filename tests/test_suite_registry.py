@@ -42,13 +42,15 @@ def user_tasks(tmp_path, monkeypatch):
 
 def test_a_toml_entry_can_name_a_kind_in_a_users_module(user_tasks):
     path = user_tasks / "mine.toml"
-    path.write_text(textwrap.dedent('''
+    path.write_text(
+        textwrap.dedent("""
         [slow_lap]
         kind = "my_rc_tasks:KIND"
         tags = ["lane_keep"]
         description = "lane keeping that penalises speed"
         kwargs = { lane = "outer" }
-    '''))
+    """)
+    )
     assert suite.add_scenarios(path) == [("mine", "slow_lap")]
     assert ("mine", "slow_lap") in suite.ALL_TASKS
     env = suite.load("mine", "slow_lap", task_kwargs={"random": 0})

@@ -37,13 +37,17 @@ def test_driving_straight_into_the_leader_is_a_crash(task):
     while not timestep.last():
         # Lane keeping without passing: follow the lane centre at speed.
         state = env.physics.car_state(0)
-        steer = np.clip(-3.0 * (state.lateral_m - (-0.45 if env.task.ego_lane else 0.45)) - 2.0 * state.heading_error_rad, -1, 1)
+        steer = np.clip(
+            -3.0 * (state.lateral_m - (-0.45 if env.task.ego_lane else 0.45)) - 2.0 * state.heading_error_rad, -1, 1
+        )
         timestep = env.step([steer, 0.6])
     assert env.task.status == "crashed"
     assert timestep.discount == 0.0
 
 
-@pytest.mark.parametrize("task", ["overtake_straight", "overtake_corner", "overtake_straight_moving", "overtake_corner_outside"])
+@pytest.mark.parametrize(
+    "task", ["overtake_straight", "overtake_corner", "overtake_straight_moving", "overtake_corner_outside"]
+)
 def test_a_scripted_pass_ends_as_an_overtake(task):
     env = suite.load("track", task, task_kwargs={"random": 1})
     timestep = env.reset()

@@ -6,9 +6,9 @@ import pytest
 
 from rc_testbed import suite
 from rc_testbed.world.contact_watch import MAX_CLOSING_SPEED_MPS, ContactWatch
+from rc_testbed.world.scene import pose_on_track, set_car_pose
 
 MAX_REACH_M = MAX_CLOSING_SPEED_MPS * 0.04  # one control step
-from rc_testbed.world.scene import pose_on_track, set_car_pose
 
 
 def glancing_approach(lateral_offset_m: float, watch: bool = True, time_limit_s: float = 2.0):
@@ -17,8 +17,9 @@ def glancing_approach(lateral_offset_m: float, watch: bool = True, time_limit_s:
     Car footprints are 0.30 m wide, so an offset just under that clips the other
     car's rear wheel and glances off within a few milliseconds.
     """
-    env = suite.load("track", "overtake_straight",
-                     task_kwargs={"random": 1, "gap_jitter_m": 0.0, "time_limit_s": time_limit_s})
+    env = suite.load(
+        "track", "overtake_straight", task_kwargs={"random": 1, "gap_jitter_m": 0.0, "time_limit_s": time_limit_s}
+    )
     env.reset()
     physics = env.physics
     if not watch:  # the behaviour before the watch: contacts read at the end of each control step only
@@ -138,8 +139,10 @@ def test_arena_walls_are_in_reach_only_near_them():
     walls = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("wall_north", "wall_east")]
     assert set(walls) <= set(watch.boxes) and not watch.always  # walls are boxes, not huge spheres
     car = data.xpos[physics.fleet.handles[0].body_id][None]
-    wall_gaps = box_distances(car, data.geom_xpos[walls], data.geom_xmat[walls].reshape(-1, 3, 3),
-                              model.geom_size[walls]) - watch.car_radii[0]
+    wall_gaps = (
+        box_distances(car, data.geom_xpos[walls], data.geom_xmat[walls].reshape(-1, 3, 3), model.geom_size[walls])
+        - watch.car_radii[0]
+    )
     assert np.all(wall_gaps > MAX_REACH_M)  # the ego starts >= 1.5 m from every wall
 
     east = walls[1]

@@ -11,7 +11,14 @@ import pytest
 from rc_testbed import suite
 from rc_testbed.world.commands import DriveTrainConfig, ackermann_angles
 from rc_testbed.world.interface import (
-    IDEAL, PAPER, InterfaceProfile, draw_delay_s, esc_output, get_profile, next_pulse_s, ramp_steps,
+    IDEAL,
+    PAPER,
+    InterfaceProfile,
+    draw_delay_s,
+    esc_output,
+    get_profile,
+    next_pulse_s,
+    ramp_steps,
 )
 
 DT = 0.002
@@ -157,8 +164,11 @@ def test_slew_limited_steering_ramps_at_the_set_rate():
 
 
 def _speed_after(commands, interface="paper", start_speed=0.0):
-    env = suite.load("track", "lane_keep", task_kwargs={"random": 0, "interface": interface,
-                                                         "start_speed_mps": start_speed, "start_s_m": 1.0})
+    env = suite.load(
+        "track",
+        "lane_keep",
+        task_kwargs={"random": 0, "interface": interface, "start_speed_mps": start_speed, "start_s_m": 1.0},
+    )
     ts = env.reset()
     for command in commands:
         ts = env.step(np.array(command))
@@ -180,10 +190,10 @@ def test_splitting_the_control_step_at_events_changes_no_trajectory(monkeypatch)
         if one_step_at_a_time:
             # The contact watch's path: one physics step per call, every event checked each step.
             monkeypatch.setattr(env.physics.contact_watch, "in_reach", lambda *a: True)
-        ts = env.reset()
+        env.reset()
         rng = np.random.default_rng(0)
         for _ in range(40):
-            ts = env.step(rng.uniform(-1, 1, 2))
+            env.step(rng.uniform(-1, 1, 2))
         return env.physics.data.qpos.copy()
 
     np.testing.assert_array_equal(run(False), run(True))
@@ -201,9 +211,9 @@ def test_every_task_defaults_to_the_paper_interface_for_every_car():
 def test_the_same_seed_gives_the_same_delays_and_trajectory():
     def run():
         env = suite.load("track", "overtake_corner", task_kwargs={"random": 11, "randomization": True})
-        ts = env.reset()
+        env.reset()
         for _ in range(30):
-            ts = env.step(np.array([0.2, 0.6]))
+            env.step(np.array([0.2, 0.6]))
         return env.physics.data.qpos.copy(), env.physics.interfaces[0].pwm_phase_s
 
     (a, pa), (b, pb) = run(), run()

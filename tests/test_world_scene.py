@@ -13,7 +13,9 @@ from rc_testbed.world.track import TrackConfig
 SCENES = {
     "one_car": SceneConfig(n_cars=1),
     "two_cars": SceneConfig(n_cars=2),
-    "four_cars_small_track": SceneConfig(n_cars=4, track=TrackConfig(straight_x_m=8, straight_y_m=3, corner_radius_m=2)),
+    "four_cars_small_track": SceneConfig(
+        n_cars=4, track=TrackConfig(straight_x_m=8, straight_y_m=3, corner_radius_m=2)
+    ),
 }
 
 

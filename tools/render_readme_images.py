@@ -1,6 +1,6 @@
 """Render the README's pictures: the circuit from above, a chase view, and the fisheye.
 
-    .venv/bin/python tools/render_readme_images.py [--out docs/images]
+.venv/bin/python tools/render_readme_images.py [--out docs/images]
 """
 
 from __future__ import annotations
@@ -8,14 +8,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import rc_testbed  # noqa: F401  (EGL before mujoco's renderer loads)
 import cv2
 import mujoco
 import numpy as np
 
+import rc_testbed  # noqa: F401  (EGL before mujoco's renderer loads)
 from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
 from rc_testbed.world.scene import SceneConfig, build_model, pose_on_track, set_car_pose
-from rc_testbed.world.track import LANE_INNER, LANE_OUTER, lane_center_offset
+from rc_testbed.world.track import LANE_OUTER, lane_center_offset
 
 
 def main() -> None:

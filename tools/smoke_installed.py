@@ -19,7 +19,9 @@ from rc_testbed import paths, suite
 
 here = Path(rc_testbed.__file__).resolve()
 assert "site-packages" in here.parts, f"rc_testbed imported from {here}, not from the installed wheel"
-listing = subprocess.run([sys.executable, "-m", "rc_testbed", "tasks"], check=True, capture_output=True, text=True).stdout
+listing = subprocess.run(
+    [sys.executable, "-m", "rc_testbed", "tasks"], check=True, capture_output=True, text=True
+).stdout
 assert "overtake_straight" in listing and "obstacle_avoid" in listing.replace("-", "_"), listing
 assert len(suite.ALL_TASKS) >= 8, suite.ALL_TASKS
 
@@ -39,5 +41,7 @@ policy.reset()
 steering, throttle = policy.act(timestep.observation, env.physics)
 assert -1.0 <= steering <= 1.0 and -1.0 <= throttle <= 1.0, (steering, throttle)
 torch.optim.Adam(torch.nn.Linear(2, 2).parameters())
-print(f"smoke ok: rc_testbed {rc_testbed.__version__} from {here.parent}, torch {torch.__version__}, "
-      f"{len(suite.ALL_TASKS)} tasks, fisheye {frame.shape}, shipped policy ({steering:+.2f}, {throttle:+.2f})")
+print(
+    f"smoke ok: rc_testbed {rc_testbed.__version__} from {here.parent}, torch {torch.__version__}, "
+    f"{len(suite.ALL_TASKS)} tasks, fisheye {frame.shape}, shipped policy ({steering:+.2f}, {throttle:+.2f})"
+)

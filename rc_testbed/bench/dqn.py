@@ -31,10 +31,11 @@ def _frames_per_s(n_envs: int, frames: int) -> float:
 
 
 def _updates_per_s(updates: int) -> float:
+    import torch
+
     from rc_testbed.dqn.agent import DQNAgent, DQNConfig
     from rc_testbed.dqn.env import STATE_DIM
     from rc_testbed.dqn.replay import ReplayBuffer
-    import torch
 
     torch.set_num_threads(1)  # as train() does
     config = DQNConfig()
@@ -42,8 +43,13 @@ def _updates_per_s(updates: int) -> float:
     rng = np.random.default_rng(0)
     buffer = ReplayBuffer(10_000, STATE_DIM)
     n = 5_000
-    buffer.add(rng.random((n, STATE_DIM), dtype=np.float32), rng.integers(0, 4, n), rng.random(n, dtype=np.float32),
-               rng.random((n, STATE_DIM), dtype=np.float32), np.zeros(n, dtype=np.float32))
+    buffer.add(
+        rng.random((n, STATE_DIM), dtype=np.float32),
+        rng.integers(0, 4, n),
+        rng.random(n, dtype=np.float32),
+        rng.random((n, STATE_DIM), dtype=np.float32),
+        np.zeros(n, dtype=np.float32),
+    )
     start = time.perf_counter()
     for _ in range(updates):
         agent.update(buffer.sample(config.batch_size, rng))
@@ -58,7 +64,12 @@ def run(quick: bool = False) -> list[Figure]:
     # Default run: 100k frames, one update per frame after 1,000 observed frames, plus evaluations.
     projected_min = (100_000 / batched + 99_000 / updates) / 60
     return [
-        Figure("dqn.arena_frames_per_s", single, "frames/s", f"one copy, no rendering; RTF {single * CONTROL_TIMESTEP_S:.0f}x"),
+        Figure(
+            "dqn.arena_frames_per_s",
+            single,
+            "frames/s",
+            f"one copy, no rendering; RTF {single * CONTROL_TIMESTEP_S:.0f}x",
+        ),
         Figure("dqn.arena_frames_per_s_4_envs", batched, "frames/s", f"VecArena(4); {batched / single:.2f}x one copy"),
         Figure("dqn.updates_per_s", updates, "updates/s", "256x256 MLP, batch 64, one thread"),
         Figure("dqn.projected_100k_frames_min", projected_min, "min", "env + updates, no evaluation"),

@@ -29,7 +29,6 @@ from rc_testbed.bench import Figure
 from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
 from rc_testbed.fisheye.demo_scene import MOUNTS, build_demo_scene
 
-
 BENCH_LENS = FisheyeLens(size=160, fov_deg=185.0)  # the paper's sensor; every figure here uses it
 
 
@@ -104,7 +103,7 @@ def interleaved_fps(renders: dict, seconds: float, rounds: int = 7) -> dict:
     """
     for render in renders.values():
         frames_per_second(render, 0.0, warmup=3)
-    rates = {name: [] for name in renders}
+    rates: dict[str, list[float]] = {name: [] for name in renders}
     for _ in range(rounds):
         for name, render in renders.items():
             rates[name].append(frames_per_second(render, seconds / rounds, warmup=1))
@@ -141,8 +140,10 @@ def measure_core_with_llvmpipe_threads(seconds: float, threads: int) -> dict:
     with rc_testbed's default (0, set on import) needs a second process.
     """
     env = {**os.environ, "LP_NUM_THREADS": str(threads)}
-    code = ("import json, sys; from rc_testbed.bench.fisheye import bench_scene, measure_core; "
-            "model, data, _ = bench_scene(); print(json.dumps(measure_core(model, data, float(sys.argv[1]))))")
+    code = (
+        "import json, sys; from rc_testbed.bench.fisheye import bench_scene, measure_core; "
+        "model, data, _ = bench_scene(); print(json.dumps(measure_core(model, data, float(sys.argv[1]))))"
+    )
     out = subprocess.run([sys.executable, "-c", code, str(seconds)], env=env, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"the threaded-llvmpipe baseline (child process) failed:\n{out.stderr[-2000:]}")
@@ -159,9 +160,18 @@ def run(quick: bool = False) -> list[Figure]:
     rounds = "medians of 7 interleaved rounds"
     figures = [
         Figure("fisheye.pinhole_fps", pin, "frames/s", f"mujoco.Renderer, quality=fast; {note}; {rounds}"),
-        Figure("fisheye.one_mount_fps", one, "frames/s", f"185 deg, 5 cube faces, culled, sky={fps['sky_mode']}, quality=fast"),
-        Figure("fisheye.one_mount_fps_mujoco_sky", fps["one_mujoco_sky"], "frames/s",
-               "the same, MuJoCo drawing the sky on every face (the baseline of the sky table)"),
+        Figure(
+            "fisheye.one_mount_fps",
+            one,
+            "frames/s",
+            f"185 deg, 5 cube faces, culled, sky={fps['sky_mode']}, quality=fast",
+        ),
+        Figure(
+            "fisheye.one_mount_fps_mujoco_sky",
+            fps["one_mujoco_sky"],
+            "frames/s",
+            "the same, MuJoCo drawing the sky on every face (the baseline of the sky table)",
+        ),
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
         Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
     ]
@@ -170,13 +180,23 @@ def run(quick: bool = False) -> list[Figure]:
         cores = os.cpu_count() or 1
         threaded = measure_core_with_llvmpipe_threads(seconds, cores)
         figures += [
-            Figure("fisheye.threaded.pinhole_fps", threaded["pin"], "frames/s",
-                   f"the same in a child process with LP_NUM_THREADS={cores} (llvmpipe's default), measured after"),
+            Figure(
+                "fisheye.threaded.pinhole_fps",
+                threaded["pin"],
+                "frames/s",
+                f"the same in a child process with LP_NUM_THREADS={cores} (llvmpipe's default), measured after",
+            ),
             Figure("fisheye.threaded.one_mount_fps", threaded["one"], "frames/s", "ditto"),
             Figure("fisheye.threaded.two_mounts_fps", threaded["two"], "frames/s", "ditto"),
-            Figure("fisheye.threaded.cost_ratio", threaded["pin"] / threaded["one"], "x pinhole", "ditto, same child run"),
-            Figure("fisheye.cost_ratio_vs_threaded_pinhole", threaded["pin"] / one, "x pinhole",
-                   "one fisheye frame (LP_NUM_THREADS=0, this run) / the pinhole at llvmpipe's default threads (child run)"),
+            Figure(
+                "fisheye.threaded.cost_ratio", threaded["pin"] / threaded["one"], "x pinhole", "ditto, same child run"
+            ),
+            Figure(
+                "fisheye.cost_ratio_vs_threaded_pinhole",
+                threaded["pin"] / one,
+                "x pinhole",
+                "one fisheye frame (LP_NUM_THREADS=0, this run) / the pinhole at llvmpipe's default threads (child run)",
+            ),
         ]
     if not quick:
         # Shadows + reflections + 4x MSAA: the "quality" preset, for the docstring of rc_testbed.gl.

@@ -46,8 +46,11 @@ def _closed_loop_rate(steps: int, preset_name: str) -> tuple[float, float]:
     # Weights do not change the cost of a forward pass, so no checkpoint is needed.
     policy = CheckpointPolicy(DrivingPolicy(build(preset("cnn3d", preset_name))), f"cnn3d-{preset_name}:untrained")
     # An untrained net may crash early; the rate is per control step either way (both cars simulated).
-    env = suite.load("track", "overtake_straight",
-                     task_kwargs={"random": 0, "pixels": True, "time_limit_s": 1e6, "end_on_overtake": False})
+    env = suite.load(
+        "track",
+        "overtake_straight",
+        task_kwargs={"random": 0, "pixels": True, "time_limit_s": 1e6, "end_on_overtake": False},
+    )
     try:
         trace = run_episode(env, policy, max_steps=steps)
     finally:
@@ -82,17 +85,36 @@ def run(quick: bool = False) -> list[Figure]:
     paper_rate, paper_ms = _closed_loop_rate(steps // 2, "paper")
     figures = [
         Figure("suite.lane_keep_steps_per_s", blind, "steps/s", f"no pixels; RTF {blind * CONTROL_DT_S:.1f}x"),
-        Figure("suite.two_cars_paper_interface_steps_per_s", two_paper, "steps/s",
-               f"overtake_straight, no pixels, paper vehicle interface; {two_paper / two_ideal:.3f} of the "
-               f"ideal interface's {two_ideal:.0f} steps/s (same run)"),
-        Figure("suite.lane_keep_pixels_steps_per_s", pixels, "steps/s",
-               f"160 px fisheye; RTF {pixels * CONTROL_DT_S:.2f}x; {pixels / blind:.3f} of no-pixels (same run)"),
-        Figure("suite.closed_loop_cnn3d_steps_per_s", loop_rate, "steps/s",
-               f"default 3D-CNN (80 px input), act {policy_ms:.1f} ms p50; RTF {loop_rate * CONTROL_DT_S:.2f}x (needs 1.0)"),
-        Figure("suite.closed_loop_cnn3d_paper_steps_per_s", paper_rate, "steps/s",
-               f"paper 3D-CNN (160 px input), act {paper_ms:.1f} ms p50; RTF {paper_rate * CONTROL_DT_S:.2f}x (needs 1.0)"),
+        Figure(
+            "suite.two_cars_paper_interface_steps_per_s",
+            two_paper,
+            "steps/s",
+            f"overtake_straight, no pixels, paper vehicle interface; {two_paper / two_ideal:.3f} of the "
+            f"ideal interface's {two_ideal:.0f} steps/s (same run)",
+        ),
+        Figure(
+            "suite.lane_keep_pixels_steps_per_s",
+            pixels,
+            "steps/s",
+            f"160 px fisheye; RTF {pixels * CONTROL_DT_S:.2f}x; {pixels / blind:.3f} of no-pixels (same run)",
+        ),
+        Figure(
+            "suite.closed_loop_cnn3d_steps_per_s",
+            loop_rate,
+            "steps/s",
+            f"default 3D-CNN (80 px input), act {policy_ms:.1f} ms p50; RTF {loop_rate * CONTROL_DT_S:.2f}x (needs 1.0)",
+        ),
+        Figure(
+            "suite.closed_loop_cnn3d_paper_steps_per_s",
+            paper_rate,
+            "steps/s",
+            f"paper 3D-CNN (160 px input), act {paper_ms:.1f} ms p50; RTF {paper_rate * CONTROL_DT_S:.2f}x (needs 1.0)",
+        ),
     ]
     frames_per_s, rtf = _collection_rate(4.0 if quick else 12.0)
-    figures.append(Figure("collect.overtake_frames_per_s", frames_per_s, "frames/s",
-                          f"2 cars recorded, one worker; RTF {rtf:.2f}x"))
+    figures.append(
+        Figure(
+            "collect.overtake_frames_per_s", frames_per_s, "frames/s", f"2 cars recorded, one worker; RTF {rtf:.2f}x"
+        )
+    )
     return figures

@@ -10,6 +10,7 @@ by at least 3x, so the ratio is reported too.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -22,8 +23,8 @@ from rc_testbed.policy.loader import WindowLoader
 from rc_testbed.policy.models import build, policy_loss
 
 BATCH = 64
-TRAIN_THREADS = 2   # the project's machines have 2 cores
-INFER_THREADS = 1   # batch-1 convs this small gain nothing from a second thread (measured)
+TRAIN_THREADS = 2  # the project's machines have 2 cores
+INFER_THREADS = 1  # batch-1 convs this small gain nothing from a second thread (measured)
 
 
 def _rate(step, budget_s: float, min_steps: int = 2) -> float:
@@ -44,9 +45,17 @@ def run(quick: bool = False) -> list[Figure]:
     try:
         for arch in ARCHS:
             config = preset(arch)
-            loader = WindowLoader(ds, ds.windows(config.span), config.n_frames, config.frame_stride, BATCH,
-                                  shuffle=True, augment=True, seed=0)
-            batches = iter(())
+            loader = WindowLoader(
+                ds,
+                ds.windows(config.span),
+                config.n_frames,
+                config.frame_stride,
+                BATCH,
+                shuffle=True,
+                augment=True,
+                seed=0,
+            )
+            batches: Iterator[tuple[torch.Tensor, torch.Tensor]] = iter(())
 
             def next_batch():
                 nonlocal batches
@@ -77,14 +86,25 @@ def run(quick: bool = False) -> list[Figure]:
             latency_ms = 1000.0 / _rate(lambda: policy.act(frames[next(k) % 8]), budget / 2, min_steps=10)
             size = f"{config.input_size} px, {config.n_frames} frame(s)"
             figures += [
-                Figure(f"training.{arch}.train_samples_per_s", train_rate, "samples/s",
-                       f"default preset ({size}), batch {BATCH}, {TRAIN_THREADS} threads, CPU"),
-                Figure(f"training.{arch}.infer_latency_ms", latency_ms, "ms",
-                       f"DrivingPolicy.act, batch 1, 160x160 camera frame, {INFER_THREADS} thread"),
-                Figure(f"training.{arch}.loader_samples_per_s", loader_rate, "samples/s",
-                       f"in-memory uint8 stacks + augmentation, batch {BATCH}"),
-                Figure(f"training.{arch}.loader_to_training_ratio", loader_rate / train_rate, "x",
-                       "must be >= 3"),
+                Figure(
+                    f"training.{arch}.train_samples_per_s",
+                    train_rate,
+                    "samples/s",
+                    f"default preset ({size}), batch {BATCH}, {TRAIN_THREADS} threads, CPU",
+                ),
+                Figure(
+                    f"training.{arch}.infer_latency_ms",
+                    latency_ms,
+                    "ms",
+                    f"DrivingPolicy.act, batch 1, 160x160 camera frame, {INFER_THREADS} thread",
+                ),
+                Figure(
+                    f"training.{arch}.loader_samples_per_s",
+                    loader_rate,
+                    "samples/s",
+                    f"in-memory uint8 stacks + augmentation, batch {BATCH}",
+                ),
+                Figure(f"training.{arch}.loader_to_training_ratio", loader_rate / train_rate, "x", "must be >= 3"),
             ]
     finally:
         torch.set_num_threads(threads_before)

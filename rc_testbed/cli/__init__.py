@@ -13,6 +13,9 @@ import importlib
 import pkgutil
 import sys
 
+from rc_testbed import logs
+from rc_testbed.cli import config_file
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -25,16 +28,37 @@ def build_parser() -> argparse.ArgumentParser:
         register = getattr(module, "register", None)
         if register is not None:
             register(subparsers)
+    config_file.add_to_every_command(parser)
+    _add_verbosity(parser)
     return parser
+
+
+def _add_verbosity(parser: argparse.ArgumentParser) -> None:
+    # One convention for every command (rc_testbed.logs): progress messages on stderr at INFO.
+    for sub in config_file._leaf_parsers(parser):
+        group = sub.add_mutually_exclusive_group()
+        group.add_argument("-v", "--verbose", action="store_true", help="also print debugging messages")
+        group.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors; no progress bars")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    logs.configure(
+        logs.QUIET
+        if getattr(args, "quiet", False)
+        else logs.VERBOSE
+        if getattr(args, "verbose", False)
+        else logs.NORMAL
+    )
+    if getattr(args, "quiet", False) and hasattr(args, "no_progress"):
+        args.no_progress = True
     try:
+        config_file.apply(args, argv)
         result = args.func(args)
     except KeyboardInterrupt:
         print("interrupted; finished work is kept on disk", file=sys.stderr)
@@ -52,8 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     return int(result or 0)
 
 
-_USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENOTDIR,
-                errno.EISDIR, errno.EEXIST, errno.ENOENT, errno.ENAMETOOLONG}
+_USER_ERRNOS = {
+    errno.EACCES,
+    errno.EPERM,
+    errno.EROFS,
+    errno.ENOSPC,
+    errno.EDQUOT,
+    errno.ENOTDIR,
+    errno.EISDIR,
+    errno.EEXIST,
+    errno.ENOENT,
+    errno.ENAMETOOLONG,
+}
 
 
 def _one_line_error(command: str, err: BaseException) -> int:

@@ -26,7 +26,10 @@ def _main(args) -> int:
         from rc_testbed.errors import ArgumentError
 
         raise ArgumentError(f"--only: unknown benchmark area(s) {unknown}; choose from {list(bench.areas())}")
-    log = (lambda name: print(f"[bench] {name} ...", file=sys.stderr))
+
+    def log(name: str) -> None:
+        print(f"[bench] {name} ...", file=sys.stderr)
+
     figures = bench.run(only=args.only, quick=args.quick, progress=log)
     if args.json:
         print(json.dumps({"figures": [f.as_dict() for f in figures]}, indent=2))

@@ -17,12 +17,20 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=1, help="worker processes (one per core)")
     p.add_argument("--plan", default="paper", choices=sorted(PLANS), help="session plan (composition)")
     p.add_argument("--image-size", type=int, default=160)
-    p.add_argument("--no-randomize", action="store_true",
-                   help="no domain randomisation (on by default: light, floor, camera mount, grip, mass, actuators; "
-                        "one group: --task-kwargs '{\"randomization\": \"camera\"}')")
-    p.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
-                   help="DART-style noise on the executed steering of every demonstration but the recovery "
-                        "sessions (throttle gets half); the labels stay clean. Default 0")
+    p.add_argument(
+        "--no-randomize",
+        action="store_true",
+        help="no domain randomisation (on by default: light, floor, camera mount, grip, mass, actuators; "
+        'one group: --task-kwargs \'{"randomization": "camera"}\')',
+    )
+    p.add_argument(
+        "--demo-noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="DART-style noise on the executed steering of every demonstration but the recovery "
+        "sessions (throttle gets half); the labels stay clean. Default 0",
+    )
     add_interface_options(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
@@ -30,10 +38,9 @@ def register(subparsers) -> None:
 
 def _main(args) -> int:
     from rc_testbed.collect.episode import CollectConfig
+    from rc_testbed.collect.plan import get_plan
     from rc_testbed.collect.runner import collect, composition
     from rc_testbed.data import format_summary, open_dataset, summarize
-
-    from rc_testbed.collect.plan import get_plan
 
     _check_numbers(args)
     task_kwargs = parse_task_kwargs(args.task_kwargs)
@@ -51,23 +58,28 @@ def _main(args) -> int:
         task_kwargs=task_kwargs,
         demo_noise_std=args.demo_noise,
     )
-    check_task_kwargs("track", sorted({item.task for item in get_plan(args.plan)}),
-                      {**task_kwargs, **config.interface_kwargs()})
+    check_task_kwargs(
+        "track", sorted({item.task for item in get_plan(args.plan)}), {**task_kwargs, **config.interface_kwargs()}
+    )
     validate.output_dir("--out", args.out)
     stats = collect(args.out, config, workers=args.workers, progress=not args.no_progress)
     if stats["episodes_recorded"]:
         rate = stats["frames_recorded"] / stats["wall_s"]
-        print(f"recorded {stats['episodes_recorded']} episodes ({stats['frames_recorded']} frames) in "
-              f"{stats['wall_s']:.0f} s: {rate:.1f} frames/s, real-time factor {stats['sim_s'] / stats['wall_s']:.2f}; "
-              f"skipped {stats['episodes_skipped']} finished; end statuses {stats['end_status']}")
+        print(
+            f"recorded {stats['episodes_recorded']} episodes ({stats['frames_recorded']} frames) in "
+            f"{stats['wall_s']:.0f} s: {rate:.1f} frames/s, real-time factor {stats['sim_s'] / stats['wall_s']:.2f}; "
+            f"skipped {stats['episodes_skipped']} finished; end statuses {stats['end_status']}"
+        )
     else:
         print(f"nothing to record: all {config.episodes} episodes are already in {args.out}")
     print(format_summary(summarize(args.out)))
     dataset = open_dataset(args.out, load_images=False)
     shares = composition(dataset)
-    print("recorded (gated) frames by session kind: "
-          + ", ".join(f"{kind} {share:.0%}" for kind, share in shares.items())
-          + "  (paper: overtake 50%, recovery 25%, laps 25%)")
+    print(
+        "recorded (gated) frames by session kind: "
+        + ", ".join(f"{kind} {share:.0%}" for kind, share in shares.items())
+        + "  (paper: overtake 50%, recovery 25%, laps 25%)"
+    )
     return 0
 
 
@@ -75,13 +87,17 @@ MAX_IMAGE_SIZE = 1024  # px; the paper's fisheye is 160
 
 
 def _check_numbers(args) -> None:
-    from rc_testbed.collect.plan import DAGGER_FIRST_INDEX, EPISODE_SEED_STRIDE, MAX_COLLECTION_SEED
+    from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, MAX_BASE_SEED, MAX_COLLECTION_SEED
 
     # Episode indices from DAGGER_FIRST_INDEX on belong to DAgger rounds; seeds stay below
-    # the held-out evaluation seeds (collect.plan.episode_seed).
+    # the held-out evaluation seeds (data.episodes.episode_seed).
     validate.int_range("--episodes", args.episodes, 1, DAGGER_FIRST_INDEX)
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)
-    validate.seed("--seed", args.seed, MAX_COLLECTION_SEED // EPISODE_SEED_STRIDE - 1,
-                  f" (episode seeds stay below the held-out evaluation seeds, {MAX_COLLECTION_SEED}+)")
+    validate.seed(
+        "--seed",
+        args.seed,
+        MAX_BASE_SEED,
+        f" (episode seeds stay below the held-out evaluation seeds, {MAX_COLLECTION_SEED}+)",
+    )
     validate.int_range("--image-size", args.image_size, 16, MAX_IMAGE_SIZE)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def register(subparsers) -> None:
-    from rc_testbed.deploy.demo import DemoConfig
+    from rc_testbed.pipeline.demo import DemoConfig
 
     d = DemoConfig()
     p = subparsers.add_parser("demo", help="end-to-end OP-CAS pipeline on built-in defaults (~15 min on 2 cores)")
@@ -24,8 +24,7 @@ def register(subparsers) -> None:
 
 def _main(args) -> int:
     from rc_testbed.cli import validate
-    from rc_testbed.collect.dagger import MAX_ROUNDS
-    from rc_testbed.collect.plan import DAGGER_FIRST_INDEX, EPISODES_PER_ROUND
+    from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, EPISODES_PER_ROUND, MAX_ROUNDS
 
     # The demo collects, trains, runs DAgger and evaluates with these: the same bounds as those commands.
     validate.int_range("--episodes", args.episodes, 2, DAGGER_FIRST_INDEX)  # one episode is held out
@@ -39,11 +38,20 @@ def _main(args) -> int:
     validate.seed("--seed", args.seed, 99, " (it is the collection's base seed too)")
     validate.device("--device", args.device)
     validate.output_dir("--out", args.out)
-    from rc_testbed.deploy.demo import DemoConfig, run_demo
+    from rc_testbed.pipeline.demo import DemoConfig, run_demo
 
-    config = DemoConfig(episodes=args.episodes, episode_seconds=args.episode_seconds, workers=args.workers,
-                        epochs=args.epochs, dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
-                        dagger_epochs=args.dagger_epochs, trials=args.trials, seed=args.seed, device=args.device)
+    config = DemoConfig(
+        episodes=args.episodes,
+        episode_seconds=args.episode_seconds,
+        workers=args.workers,
+        epochs=args.epochs,
+        dagger_rounds=args.dagger_rounds,
+        dagger_episodes=args.dagger_episodes,
+        dagger_epochs=args.dagger_epochs,
+        trials=args.trials,
+        seed=args.seed,
+        device=args.device,
+    )
     report = run_demo(args.out, config)
     print(report.read_text())
     print(f"report: {report}")

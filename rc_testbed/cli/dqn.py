@@ -18,8 +18,9 @@ def register(subparsers) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--envs", type=int, default=4, help="arena copies stepped together")
     t.add_argument("--noise", type=float, default=0.0, help="rangefinder noise std (m)")
-    t.add_argument("--set", nargs="*", default=[], metavar="KEY=JSON",
-                   help="other DQNConfig fields, e.g. lr=1e-3 tau=0.005")
+    t.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=JSON", help="other DQNConfig fields, e.g. lr=1e-3 tau=0.005"
+    )
     t.add_argument("--overwrite", action="store_true", help="replace a finished run in --out")
     t.set_defaults(func=_train)
 
@@ -64,19 +65,25 @@ def _train(args) -> int:
 
     from rc_testbed.dqn import DQNConfig, train
 
-    fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs",
-             "task_kwargs": "--noise"}
+    fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs", "task_kwargs": "--noise"}
     fields = {f.name for f in dataclasses.fields(DQNConfig)}
     for key in extra:
         if key in fixed:
             raise ArgumentError(f"--set {key}=...: set it with {fixed[key]}")
         if key not in fields:
-            raise ArgumentError(f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are "
-                                f"{sorted(fields - set(fixed))}")
+            raise ArgumentError(
+                f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields - set(fixed))}"
+            )
     task_kwargs = {"rangefinder_noise_m": args.noise} if args.noise else {}
     try:
-        config = DQNConfig(frames=args.frames, hidden=tuple(args.hidden), seed=args.seed, n_envs=args.envs,
-                           task_kwargs=task_kwargs, **extra)
+        config = DQNConfig(
+            frames=args.frames,
+            hidden=tuple(args.hidden),
+            seed=args.seed,
+            n_envs=args.envs,
+            task_kwargs=task_kwargs,
+            **extra,
+        )
     except (TypeError, ValueError) as err:
         raise ArgumentError(f"--set: {err}") from None
     for path in replaced:  # the settings are good: now the old run may go
@@ -95,8 +102,15 @@ def _play(args) -> int:
     from rc_testbed.dqn.play import load_policy, play
     from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
-    results = play(load_policy(policy_spec), args.episodes, args.seed, video=args.video, camera=args.camera,
-                   size=args.size, time_limit_s=args.time_limit)
+    results = play(
+        load_policy(policy_spec),
+        args.episodes,
+        args.seed,
+        video=args.video,
+        camera=args.camera,
+        size=args.size,
+        time_limit_s=args.time_limit,
+    )
     for r in results:
         print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * CONTROL_TIMESTEP_S:5.1f} s, {r.status}")
     if args.video:
@@ -124,8 +138,18 @@ def _compare(args) -> int:
     print(format_scores(scores))
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({name: {"median_m": s.median_m, "crash_fraction": s.crash_fraction,
-                              "distances_m": s.distances.tolist()} for name, s in scores.items()}, handle, indent=2)
+            json.dump(
+                {
+                    name: {
+                        "median_m": s.median_m,
+                        "crash_fraction": s.crash_fraction,
+                        "distances_m": s.distances.tolist(),
+                    }
+                    for name, s in scores.items()
+                },
+                handle,
+                indent=2,
+            )
     return 0
 
 
@@ -141,15 +165,20 @@ def _parse_set(items: list[str]) -> dict:
         try:
             extra[key] = json.loads(value)
         except json.JSONDecodeError:
-            raise ArgumentError(f"--set {item!r}: {value!r} is not JSON (a number, true/false, null, "
-                                "or a quoted string)") from None
+            raise ArgumentError(
+                f"--set {item!r}: {value!r} is not JSON (a number, true/false, null, or a quoted string)"
+            ) from None
     return extra
 
 
 def _check_episodes(args) -> None:
     validate.int_range("--episodes", args.episodes, 1, 100_000)
-    validate.seed("--seed", args.seed, validate.SEED_MAX - args.episodes + 1,
-                  f" so that all {args.episodes} episode seeds stay valid")
+    validate.seed(
+        "--seed",
+        args.seed,
+        validate.SEED_MAX - args.episodes + 1,
+        f" so that all {args.episodes} episode seeds stay valid",
+    )
     validate.positive("--time-limit", args.time_limit, high=3600.0, unit=" (seconds)")
 
 

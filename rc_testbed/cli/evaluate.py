@@ -10,10 +10,14 @@ from rc_testbed.errors import RCTestbedError
 def register(subparsers) -> None:
     p = subparsers.add_parser("evaluate", help="run a policy closed loop at 25 Hz on held-out seeds; Table II scores")
     p.add_argument("--policy", required=True, help="'expert' or a checkpoint (or a run folder) from rc-testbed train")
-    p.add_argument("--protocol", default="single", choices=["single", "robustness"],
-                   help="single: one task under one condition; robustness: the standard matrix (the paper's two "
-                        "cases and a lap, ideal and paper interface, delays 0-100 ms, each randomisation group, "
-                        "a moving car), the expert beside the policy in every cell")
+    p.add_argument(
+        "--protocol",
+        default="single",
+        choices=["single", "robustness"],
+        help="single: one task under one condition; robustness: the standard matrix (the paper's two "
+        "cases and a lap, ideal and paper interface, delays 0-100 ms, each randomisation group, "
+        "a moving car), the expert beside the policy in every cell",
+    )
     p.add_argument("--quick", action="store_true", help="robustness protocol: the short matrix (19 cells)")
     p.add_argument("--no-expert", action="store_true", help="robustness protocol: do not score the expert")
     p.add_argument("--task", default="overtake_straight", help="a track task (see rc-testbed tasks)")
@@ -21,16 +25,23 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="folder for results.json, table.md, trajectories.png, video")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed set (trial seeds 1e6 + 1000 seed + k)")
     add_interface_options(p)
-    p.add_argument("--compute-ms", default=None, metavar="MS|measured",
-                   help="the policy's compute time in the vehicle interface (default: the profile's 12 ms, a Jetson "
-                        "TX2 assumption); 'measured': the median act() time of this policy on this machine")
+    p.add_argument(
+        "--compute-ms",
+        default=None,
+        metavar="MS|measured",
+        help="the policy's compute time in the vehicle interface (default: the profile's 12 ms, a Jetson "
+        "TX2 assumption); 'measured': the median act() time of this policy on this machine",
+    )
     p.add_argument("--trial-seconds", type=float, default=12.0)
     p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock, as on the car")
     p.add_argument("--no-video", action="store_true")
     p.add_argument("--workers", type=int, default=1, help="processes running trials at once (one per core)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the results already in --out (the robustness protocol resumes instead)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the results already in --out (the robustness protocol resumes instead)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
 
@@ -61,14 +72,14 @@ def _main(args) -> int:
         return _robustness(args, device)
     replaced = validate.refuse_finished_output("--out", out, RESULT_FILES, "an evaluation", args.overwrite)
     from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
-
     from rc_testbed.deploy.evaluate import task_kwargs as trial_task_kwargs
 
     task_kwargs = parse_task_kwargs(args.task_kwargs)
     latency_s(args.latency_ms)
     if args.latency_ms is not None and args.compute_ms is not None:
-        raise RCTestbedError("--latency-ms rescales every delay part, the compute time too: give --compute-ms or "
-                             "--latency-ms, not both")
+        raise RCTestbedError(
+            "--latency-ms rescales every delay part, the compute time too: give --compute-ms or --latency-ms, not both"
+        )
     config = EvalConfig(
         compute_ms=_compute_ms(args, device),
         task=args.task,
@@ -90,9 +101,11 @@ def _main(args) -> int:
     results = evaluate(args.policy, config, args.out, progress=not args.no_progress)
     print(markdown_table([results]))
     timing = results["timing"]
-    print(f"control rate {timing['control_rate_sim_hz']:.1f} Hz sim, {timing['control_rate_wall_hz']:.1f} Hz wall "
-          f"(real-time factor {timing['real_time_factor']:.2f}); policy latency p50 "
-          f"{timing['policy_latency_ms']['p50']:.1f} ms, p99 {timing['policy_latency_ms']['p99']:.1f} ms")
+    print(
+        f"control rate {timing['control_rate_sim_hz']:.1f} Hz sim, {timing['control_rate_wall_hz']:.1f} Hz wall "
+        f"(real-time factor {timing['real_time_factor']:.2f}); policy latency p50 "
+        f"{timing['policy_latency_ms']['p50']:.1f} ms, p99 {timing['policy_latency_ms']['p99']:.1f} ms"
+    )
     print(f"wrote {args.out}/results.json, table.md, trajectories.png")
     return 0
 
@@ -101,11 +114,19 @@ def _robustness(args, device: str) -> int:
     from rc_testbed.deploy.robustness import RobustnessConfig, run_robustness
 
     if args.task_kwargs or args.latency_ms is not None or args.compute_ms is not None or args.profile != "paper":
-        raise RCTestbedError("--task-kwargs, --latency-ms, --compute-ms and --profile set one condition; the "
-                             "robustness protocol runs its own matrix (drop them, or use --protocol single)")
-    config = RobustnessConfig(trials=args.trials or (10 if args.quick else 20), seed=args.seed, quick=args.quick,
-                              workers=args.workers, device=device, include_expert=not args.no_expert,
-                              trial_seconds=args.trial_seconds)
+        raise RCTestbedError(
+            "--task-kwargs, --latency-ms, --compute-ms and --profile set one condition; the "
+            "robustness protocol runs its own matrix (drop them, or use --protocol single)"
+        )
+    config = RobustnessConfig(
+        trials=args.trials or (10 if args.quick else 20),
+        seed=args.seed,
+        quick=args.quick,
+        workers=args.workers,
+        device=device,
+        include_expert=not args.no_expert,
+        trial_seconds=args.trial_seconds,
+    )
     try:
         report = run_robustness(args.policy, config, args.out, progress=not args.no_progress)
     except ValueError as err:  # a folder made with other settings: the message names the keys

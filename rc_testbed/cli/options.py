@@ -10,14 +10,20 @@ from rc_testbed.errors import RCTestbedError
 def add_interface_options(p, latency_help: str = "mean camera-to-wheel delay (ms) of the vehicle interface") -> None:
     from rc_testbed.world.interface import DEFAULT_PROFILE, PROFILES
 
-    p.add_argument("--profile", default=DEFAULT_PROFILE, choices=sorted(PROFILES),
-                   help="vehicle interface of every car: the paper's car (delays, servo slew, hobby ESC) or "
-                        "'ideal' (none of them)")
-    p.add_argument("--latency-ms", type=float, default=None,
-                   help=f"{latency_help}; default: the profile's own")
-    p.add_argument("--task-kwargs", default=None, metavar="JSON",
-                   help='suite task keywords as a JSON object, e.g. \'{"randomization": "appearance", '
-                        '"speed_ratio": 0.6}\'')
+    p.add_argument(
+        "--profile",
+        default=DEFAULT_PROFILE,
+        choices=sorted(PROFILES),
+        help="vehicle interface of every car: the paper's car (delays, servo slew, hobby ESC) or "
+        "'ideal' (none of them)",
+    )
+    p.add_argument("--latency-ms", type=float, default=None, help=f"{latency_help}; default: the profile's own")
+    p.add_argument(
+        "--task-kwargs",
+        default=None,
+        metavar="JSON",
+        help='suite task keywords as a JSON object, e.g. \'{"randomization": "appearance", "speed_ratio": 0.6}\'',
+    )
 
 
 def parse_task_kwargs(text: str | None) -> dict:
@@ -27,8 +33,10 @@ def parse_task_kwargs(text: str | None) -> dict:
     try:
         value = json.loads(text)
     except json.JSONDecodeError as err:
-        raise RCTestbedError(f"--task-kwargs is not valid JSON ({err.msg} at column {err.colno}): "
-                             f"give an object such as '{{\"randomization\": true}}'") from None
+        raise RCTestbedError(
+            f"--task-kwargs is not valid JSON ({err.msg} at column {err.colno}): "
+            f"give an object such as '{{\"randomization\": true}}'"
+        ) from None
     if not isinstance(value, dict):
         raise RCTestbedError(f"--task-kwargs must be a JSON object of task keywords, got {text!r}")
     if "random" in value:

@@ -5,8 +5,14 @@ from __future__ import annotations
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("saliency", help="VisualBackProp overlays of one or more policies (paper Fig. 5)")
-    p.add_argument("--policy", required=True, nargs="+", action="extend", metavar="CKPT",
-                   help="checkpoint(s); repeat or list several to compare architectures side by side")
+    p.add_argument(
+        "--policy",
+        required=True,
+        nargs="+",
+        action="extend",
+        metavar="CKPT",
+        help="checkpoint(s); repeat or list several to compare architectures side by side",
+    )
     p.add_argument("--data", required=True, metavar="DIR", help="dataset folder to take frames from")
     p.add_argument("--out", required=True, metavar="DIR", help="writes <arch>_frame<i>.png and grid.png")
     p.add_argument("--frames", type=int, default=6, help="number of frames (chosen at random, seeded)")

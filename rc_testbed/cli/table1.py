@@ -13,8 +13,11 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--overwrite", action="store_true", help="replace the runs and tables already in --out")
-    p.add_argument("--no-augment", action="store_true",
-                   help="no brightness/shift augmentation (e.g. for the synthetic set, whose throttle is a brightness)")
+    p.add_argument(
+        "--no-augment",
+        action="store_true",
+        help="no brightness/shift augmentation (e.g. for the synthetic set, whose throttle is a brightness)",
+    )
     p.set_defaults(func=_main)
 
 
@@ -30,8 +33,11 @@ def _main(args) -> int:
     from rc_testbed.policy.table1 import format_table1, run_table1
 
     # The three architectures' training runs and the tables: hours of CPU training.
-    patterns = ("table1.json", "table1.md", *(f"{arch}/{name}" for arch in ARCHS
-                                              for name in ("checkpoint.pt", "best.pt", "metrics.json", "loss.png")))
+    patterns = (
+        "table1.json",
+        "table1.md",
+        *(f"{arch}/{name}" for arch in ARCHS for name in ("checkpoint.pt", "best.pt", "metrics.json", "loss.png")),
+    )
     replaced = validate.refuse_finished_output("--out", out, patterns, "a Table I run", args.overwrite)
     if replaced:
         from rc_testbed.data import open_dataset
@@ -40,7 +46,16 @@ def _main(args) -> int:
         for path in replaced:
             path.unlink(missing_ok=True)
 
-    result = run_table1(args.data, args.out, epochs=args.epochs, preset_name=args.preset, device=args.device,
-                        seed=args.seed, batch_size=args.batch_size, augment=not args.no_augment)
+    result = run_table1(
+        args.data,
+        args.out,
+        epochs=args.epochs,
+        preset_name=args.preset,
+        device=args.device,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        augment=not args.no_augment,
+        verbose=not args.quiet,
+    )
     print(format_table1(result))
     return 0

@@ -57,8 +57,10 @@ def device(flag: str, value: str) -> str:
         import torch
 
         if not torch.cuda.is_available():
-            raise ArgumentError(f"{flag} cuda: torch sees no CUDA device (torch.cuda.is_available() is False); "
-                                f"use {flag} cpu, or {flag} auto to take a GPU when there is one")
+            raise ArgumentError(
+                f"{flag} cuda: torch sees no CUDA device (torch.cuda.is_available() is False); "
+                f"use {flag} cpu, or {flag} auto to take a GPU when there is one"
+            )
     return value
 
 
@@ -75,8 +77,9 @@ def _check_creatable(flag: str, path: Path, what: str) -> None:
     if not base.is_dir():
         raise ArgumentError(f"{flag} {path}: cannot create the {what}, {base} is a file, not a folder")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise ArgumentError(f"{flag} {path}: cannot create the {what}, {base} is not writable; "
-                            "choose a location you can write to")
+        raise ArgumentError(
+            f"{flag} {path}: cannot create the {what}, {base} is not writable; choose a location you can write to"
+        )
 
 
 def output_dir(flag: str, path) -> Path:
@@ -108,8 +111,9 @@ def refuse_finished_output(flag: str, out: Path, patterns: tuple[str, ...], what
     held = finished_output(out, patterns)
     if held and not overwrite:
         names = ", ".join(str(path.relative_to(out)) for path in held[:4]) + (", ..." if len(held) > 4 else "")
-        raise ArgumentError(f"{flag} {out} already holds {what} ({names}): pass --overwrite to replace it, "
-                            "or choose another folder")
+        raise ArgumentError(
+            f"{flag} {out} already holds {what} ({names}): pass --overwrite to replace it, or choose another folder"
+        )
     return held
 
 

@@ -14,7 +14,6 @@ class DamagedDataset(RCTestbedError):
 def register(subparsers) -> None:
     p = subparsers.add_parser("verify", help="check every episode of a dataset against its checksums")
     p.add_argument("dataset_dir", metavar="DIR", help="dataset folder (holds dataset.json and episodes/)")
-    p.add_argument("--quiet", action="store_true", help="print only problems")
     p.set_defaults(func=_main)
 
 
@@ -33,8 +32,13 @@ def _main(args) -> int:
             f"delete them and run the same `rc-testbed collect` (or `dagger`) again: it records only missing episodes"
         )
     if not args.quiet:
-        old = f"; {report.without_checksums} of them schema version 1, without checksums (readable only)" \
-            if report.without_checksums else ""
-        print(f"ok: {report.checked} episode files in {args.dataset_dir} read back and match their checksums{old}",
-              file=sys.stdout)
+        old = (
+            f"; {report.without_checksums} of them schema version 1, without checksums (readable only)"
+            if report.without_checksums
+            else ""
+        )
+        print(
+            f"ok: {report.checked} episode files in {args.dataset_dir} read back and match their checksums{old}",
+            file=sys.stdout,
+        )
     return 0

@@ -10,7 +10,7 @@ learner was trained on, so `rc-testbed train --data DS` then trains on the
 aggregate, as DAgger prescribes.
 
 Episode indices of round r start at DAGGER_FIRST_INDEX + (r - 1) * EPISODES_PER_ROUND,
-above every collection episode, and seeds follow `collect.plan.episode_seed`, so
+above every collection episode, and seeds follow `data.episodes.episode_seed`, so
 they stay below the held-out evaluation seeds. Each episode records its round,
 beta and the learner checkpoint (path, training epoch) in its attributes; the
 round's settings are added to dataset.json under "dagger_rounds". A round resumes
@@ -28,21 +28,23 @@ import numpy as np
 
 from rc_testbed import suite
 from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, make_drivers, scenario
-from rc_testbed.collect.plan import (
+from rc_testbed.collect.plan import PlanItem, get_plan, schedule
+from rc_testbed.collect.runner import run_jobs
+from rc_testbed.config import from_dict
+from rc_testbed.data import DatasetError, finished_episodes, init_dataset, write_episode
+from rc_testbed.data.episodes import (
     DAGGER_FIRST_INDEX,
-    EPISODE_SEED_STRIDE,
     EPISODES_PER_ROUND,
-    PlanItem,
+    MAX_ROUNDS,
+    dagger_episode_index,
     episode_seed,
-    get_plan,
-    schedule,
+    is_collected,
 )
-from rc_testbed.data import finished_episodes, init_dataset, write_episode
 from rc_testbed.data.lock import DatasetLock
 from rc_testbed.data.writer import config_differences, update_meta
 from rc_testbed.drivers.dagger import DaggerMix
-
-MAX_ROUNDS = (EPISODE_SEED_STRIDE - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND
+from rc_testbed.policy.checkpoint import load_checkpoint
+from rc_testbed.policy.inference import cached_driving_policy
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,7 @@ class DaggerConfig:
         get_plan(self.plan)
 
     def episode_index(self, k: int) -> int:
-        return DAGGER_FIRST_INDEX + (self.round - 1) * EPISODES_PER_ROUND + k
+        return dagger_episode_index(self.round, k)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -107,8 +109,10 @@ class PixelLearner:
 
 def round_collect_config(collect_config: CollectConfig, config: DaggerConfig) -> CollectConfig:
     """The collection settings a round's episodes run with: the dataset's, then the round's overrides."""
-    overrides = {"episode_seconds": config.episode_seconds,
-                 "task_kwargs": {**collect_config.task_kwargs, **config.task_kwargs}}
+    overrides = {
+        "episode_seconds": config.episode_seconds,
+        "task_kwargs": {**collect_config.task_kwargs, **config.task_kwargs},
+    }
     if config.interface is not None:
         overrides.update(interface=config.interface, latency_ms=config.latency_ms)
     elif config.latency_ms is not None:
@@ -124,17 +128,22 @@ def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectCon
     kwargs, spec = scenario(item, episode_config, rng)
     env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
     try:
-        from rc_testbed.deploy.policies import cached_policy
-
         drivers = make_drivers(item, spec, env, episode_config, clean=True)
-        learner = PixelLearner(cached_policy(config.learner).driver)
+        learner = PixelLearner(cached_driving_policy(config.learner))
         drivers[0] = DaggerMix(learner, drivers[0], config.beta)
         for driver in drivers:
             driver.reset(np.random.default_rng(rng.integers(2**31)))
         cars, state = drive_episode(env, drivers)
         name = f"dagger_{item.name}"
-        attrs = episode_attrs(env, seed, {**item.to_dict(), "name": name, "kind": "dagger"}, episode_config,
-                              kwargs, spec, dagger=config.to_dict())
+        attrs = episode_attrs(
+            env,
+            seed,
+            {**item.to_dict(), "name": name, "kind": "dagger"},
+            episode_config,
+            kwargs,
+            spec,
+            dagger=config.to_dict(),
+        )
     finally:
         env.close()
     return cars, state, attrs
@@ -150,11 +159,12 @@ def _record_and_write(job) -> tuple[int, int, str]:
 
 def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: bool = True) -> dict:
     """Record one round into `dataset_dir` (resuming); returns statistics of the episodes recorded now."""
-    from rc_testbed.collect.runner import run_jobs
 
     root = Path(dataset_dir)
     if not (root / "dataset.json").exists():
-        raise FileNotFoundError(f"{root} is not a dataset (no dataset.json): run `rc-testbed collect --out {root}` first")
+        raise FileNotFoundError(
+            f"{root} is not a dataset (no dataset.json): run `rc-testbed collect --out {root}` first"
+        )
     if not Path(config.learner).is_file():
         raise FileNotFoundError(f"learner checkpoint {config.learner} not found (train one with `rc-testbed train`)")
     with DatasetLock(root):
@@ -162,38 +172,43 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
 
 
 def _record_round(root: Path, config: DaggerConfig, workers: int, progress: bool, run_jobs) -> dict:
-    from rc_testbed.data import DatasetError
-    from rc_testbed.policy.checkpoint import load_checkpoint
 
     meta = init_dataset(root, {})  # reopen: checks the schema version, removes stale temporaries
     stored = dict(meta["config"])
     # Datasets from before the vehicle interface were recorded without one: their rounds drive so too.
     stored.setdefault("interface", "ideal")
-    collect_config = CollectConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()})
+    collect_config = from_dict(CollectConfig, stored, where=f"{root}/dataset.json config")
     plan = get_plan(config.plan)
     # A bad --task-kwargs fails here, before the round is written into dataset.json.
     episode_config = round_collect_config(collect_config, config)
     for task in sorted({item.task for item in plan}):
         suite.make_config("track", task, {**episode_config.task_kwargs, **episode_config.interface_kwargs()})
     if collect_config.episodes > DAGGER_FIRST_INDEX:
-        raise DatasetError(f"{root} was collected with {collect_config.episodes} episodes; DAgger rounds start at "
-                           f"episode {DAGGER_FIRST_INDEX} and would mix with them")
-    if not any(e < DAGGER_FIRST_INDEX for e in finished_episodes(root)):
+        raise DatasetError(
+            f"{root} was collected with {collect_config.episodes} episodes; DAgger rounds start at "
+            f"episode {DAGGER_FIRST_INDEX} and would mix with them"
+        )
+    if not any(is_collected(e) for e in finished_episodes(root)):
         raise DatasetError(f"{root} has no collected episodes to extend (run or resume `rc-testbed collect`)")
     rounds = {r["round"]: r for r in meta.get("dagger_rounds", [])}
     old = rounds.get(config.round)
     asked = json.loads(json.dumps(config.to_dict()))
     if old is not None and (changed := config_differences({k: old.get(k) for k in asked}, asked)):
         listing = "; ".join(f"{key}: {old.get(key)!r} recorded, {asked[key]!r} asked" for key in changed)
-        raise DatasetError(f"{root}: DAgger round {config.round} was recorded with other settings ({listing}); "
-                           f"resume it with those, or record round {max(rounds) + 1}")
+        raise DatasetError(
+            f"{root}: DAgger round {config.round} was recorded with other settings ({listing}); "
+            f"resume it with those, or record round {max(rounds) + 1}"
+        )
     rounds[config.round] = {**config.to_dict(), "learner_epoch": load_checkpoint(config.learner).get("epoch")}
     update_meta(root, "dagger_rounds", [rounds[r] for r in sorted(rounds)])
 
     order = schedule(plan, config.episodes)
     done = finished_episodes(root)
-    jobs = [(str(root), collect_config, config, plan[order[k]], config.episode_index(k))
-            for k in range(config.episodes) if config.episode_index(k) not in done]
+    jobs = [
+        (str(root), collect_config, config, plan[order[k]], config.episode_index(k))
+        for k in range(config.episodes)
+        if config.episode_index(k) not in done
+    ]
     stats = run_jobs(root, jobs, workers, _record_and_write, f"dagger round {config.round}", progress)
     stats["episodes_skipped"] = config.episodes - len(jobs)
     return stats

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
 from rc_testbed import suite
-from rc_testbed.collect.plan import PlanItem, episode_seed
+from rc_testbed.collect.plan import PlanItem
+from rc_testbed.data.episodes import episode_seed
 from rc_testbed.data.schema import MODE_CODES
+from rc_testbed.drivers.base import Driver, DriverOutput
 from rc_testbed.drivers.dart import DART
 from rc_testbed.drivers.lane_keeper import LaneKeeper
 from rc_testbed.drivers.leader import Leader
 from rc_testbed.drivers.overtake import OvertakeDriver
 from rc_testbed.drivers.recovery import OscillatingRecovery, RecoveryConfig
+from rc_testbed.world.fleet import CarState
 from rc_testbed.world.track import corner_midpoints, straight_midpoints
 
 
@@ -51,7 +55,7 @@ class CollectConfig:
         return asdict(self)
 
     def interface_kwargs(self) -> dict:
-        kwargs = {"interface": self.interface}
+        kwargs: dict[str, Any] = {"interface": self.interface}
         if self.latency_ms is not None:
             kwargs["latency_s"] = self.latency_ms / 1000.0
         return kwargs
@@ -65,12 +69,13 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
         "image_size": config.image_size,
         "render_quality": config.render_quality,
         "time_limit_s": config.episode_seconds,
-        "randomization": list(config.randomization) if isinstance(config.randomization, tuple)
+        "randomization": list(config.randomization)
+        if isinstance(config.randomization, tuple)
         else config.randomization,
         "lane": lane,
         **config.interface_kwargs(),
     }
-    spec = {"lane": lane}
+    spec: dict[str, Any] = {"lane": lane}
     if item.kind == "overtake":
         track = suite.make_config("track", item.task).track
         places = corner_midpoints(track) if "corner" in item.task else straight_midpoints(track)
@@ -104,7 +109,7 @@ def _experts(item: PlanItem, spec: dict, env, config: CollectConfig, clean: bool
     if clean and item.kind in ("recovery", "dart", "laps"):
         return [LaneKeeper(track, lane)]
     if item.kind == "overtake":
-        drivers = [OvertakeDriver(track, lane)]
+        drivers: list[Driver] = [OvertakeDriver(track, lane)]
         if "leader_ratio" in spec:
             drivers.append(Leader(track, lane, spec["leader_ratio"], config.reference_speed_mps))
         return drivers
@@ -159,7 +164,8 @@ def episode_attrs(env, seed: int, item: dict, config: CollectConfig, kwargs: dic
 
 def drive_episode(env, drivers) -> tuple[list[dict], dict]:
     n = len(drivers)
-    rows = [[] for _ in range(n)]
+    # Per car, per frame: (fisheye image, expert output, car state, progress (m), time (s)).
+    rows: list[list[tuple[np.ndarray, DriverOutput, CarState, float, float]]] = [[] for _ in range(n)]
     qpos, qvel, times = [], [], []
     timestep = env.reset()
     while True:

@@ -18,17 +18,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-EPISODE_SEED_STRIDE = 10_000  # episode seed = base_seed * stride + index
-MAX_COLLECTION_SEED = 1_000_000  # evaluation seeds start here (held out from every collection)
-# Episode indices from here on are DAgger rounds (collect/dagger.py), 500 per round.
-DAGGER_FIRST_INDEX = 5000
-EPISODES_PER_ROUND = 500
-
-
-def episode_source(index: int) -> int:
-    """0 for a collected episode, r for an episode of DAgger round r."""
-    return 0 if index < DAGGER_FIRST_INDEX else (index - DAGGER_FIRST_INDEX) // EPISODES_PER_ROUND + 1
-
 
 @dataclass(frozen=True)
 class PlanItem:
@@ -119,16 +108,3 @@ def schedule(plan: tuple[PlanItem, ...], n_episodes: int) -> list[int]:
         counts[choice] += 1
         order.append(choice)
     return order
-
-
-def episode_seed(base_seed: int, index: int) -> int:
-    """Seed of one episode, independent of which worker runs it."""
-    if not 0 <= index < EPISODE_SEED_STRIDE:
-        raise ValueError(f"episode index must be in [0, {EPISODE_SEED_STRIDE}), got {index}")
-    seed = base_seed * EPISODE_SEED_STRIDE + index
-    if not 0 <= seed < MAX_COLLECTION_SEED:
-        raise ValueError(
-            f"--seed must be in [0, {MAX_COLLECTION_SEED // EPISODE_SEED_STRIDE}) so collection seeds stay "
-            f"below the held-out evaluation seeds ({MAX_COLLECTION_SEED}+), got {base_seed}"
-        )
-    return seed

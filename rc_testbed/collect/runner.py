@@ -8,16 +8,23 @@ GL context is not safe), each with its own EGL context.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
 
 from rc_testbed.collect.episode import CollectConfig, record_episode
 from rc_testbed.collect.plan import get_plan, schedule
 from rc_testbed.data import finished_episodes, init_dataset, write_episode
 from rc_testbed.data.lock import DatasetLock
 from rc_testbed.workers import pool as worker_pool
+
+logger = logging.getLogger(__name__)
 
 
 def _record_and_write(job) -> tuple[int, int, str]:
@@ -49,7 +56,7 @@ def run_jobs(out_dir, jobs, workers: int, work, desc: str, progress: bool) -> di
 
     Ctrl-C stops the workers; every episode written before it stays on disk.
     """
-    stats = {"episodes_recorded": 0, "frames_recorded": 0, "wall_s": 0.0, "end_status": {}}
+    stats: dict[str, Any] = {"episodes_recorded": 0, "frames_recorded": 0, "wall_s": 0.0, "end_status": {}}
     if not jobs:
         return stats
     bar = _progress_bar(len(jobs), progress, desc)
@@ -63,8 +70,10 @@ def run_jobs(out_dir, jobs, workers: int, work, desc: str, progress: bool) -> di
             bar.set_postfix(frames=stats["frames_recorded"])
     except KeyboardInterrupt:
         bar.close()
-        print(f"\ninterrupted: {len(finished_episodes(out_dir))} finished episodes are kept in {out_dir}; "
-              "run the same command again to record the rest", file=sys.stderr)
+        logger.warning(
+            f"interrupted: {len(finished_episodes(out_dir))} finished episodes are kept in {out_dir}; "
+            "run the same command again to record the rest"
+        )
         raise
     bar.close()
     stats["wall_s"] = time.perf_counter() - start
@@ -86,7 +95,6 @@ def _run(jobs, workers: int, work=_record_and_write):
 
 
 def _progress_bar(total: int, enabled: bool, desc: str = "collect"):
-    from tqdm import tqdm
 
     return tqdm(total=total, unit="episode", desc=desc, disable=not enabled, file=sys.stderr)
 
@@ -96,7 +104,6 @@ SESSION_KINDS = ("overtake", "recovery", "laps", "dart")
 
 def composition(dataset) -> dict[str, float]:
     """Share of recorded (gated) frames by session kind, from each episode's plan item."""
-    import numpy as np
 
     kinds = {}
     for episode, attrs in dataset.episode_attrs.items():

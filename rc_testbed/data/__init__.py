@@ -12,7 +12,16 @@ from rc_testbed.data.summary import format_summary, summarize
 from rc_testbed.data.writer import finished_episodes, init_dataset, write_episode
 
 __all__ = [
-    "Dataset", "DatasetError", "MODE_CODES", "MODE_NAMES", "SCHEMA_VERSION",
-    "finished_episodes", "format_summary", "init_dataset", "open_dataset",
-    "read_episode", "summarize", "write_episode",
+    "Dataset",
+    "DatasetError",
+    "MODE_CODES",
+    "MODE_NAMES",
+    "SCHEMA_VERSION",
+    "finished_episodes",
+    "format_summary",
+    "init_dataset",
+    "open_dataset",
+    "read_episode",
+    "summarize",
+    "write_episode",
 ]

@@ -12,8 +12,12 @@ from __future__ import annotations
 import fcntl
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rc_testbed.errors import RCTestbedError
+
+if TYPE_CHECKING:
+    from rc_testbed.atomic import StrPath
 
 LOCK_FILENAME = ".writer.lock"
 
@@ -25,7 +29,7 @@ class DatasetBusy(RCTestbedError):
 class DatasetLock:
     """Exclusive, non-blocking writer lock on `dataset_dir` (a context manager)."""
 
-    def __init__(self, dataset_dir) -> None:
+    def __init__(self, dataset_dir: StrPath) -> None:
         self.path = Path(dataset_dir) / LOCK_FILENAME
         self._fd: int | None = None
 
@@ -56,7 +60,7 @@ class DatasetLock:
     def __enter__(self) -> DatasetLock:
         return self.acquire()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()
 
 

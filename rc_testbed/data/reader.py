@@ -8,23 +8,29 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
+import numpy.typing as npt
 
 from rc_testbed.data import schema, windows
 from rc_testbed.data.schema import DatasetError
-from rc_testbed.data.view import FULL_FRAME, prepare_frames, validate_crop
+from rc_testbed.data.view import FULL_FRAME, is_side, prepare_frames, validate_crop
 from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
+
+if TYPE_CHECKING:
+    from rc_testbed.atomic import StrPath
 
 _READ_BLOCK = 256  # frames of images decoded (and resized) at a time, to bound memory
 _FIX = "delete it and re-run `rc-testbed collect` on this folder, which resumes and rewrites missing episodes"
 
 
-def _decode_attrs(raw) -> dict:
-    out = {}
+def _decode_attrs(raw: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
     for key, value in raw.items():
         if isinstance(value, bytes):
             value = value.decode()
@@ -50,7 +56,7 @@ def _dataset(f: h5py.File, path: str, col: schema.Column) -> h5py.Dataset:
 
 def _read_checked(ds: h5py.Dataset) -> np.ndarray:
     """The whole column, checked against the checksum written with it (schema version 2)."""
-    values = ds[...]
+    values: np.ndarray = ds[...]
     schema.check_column_digest(values, _stored_digest(ds), ds.name)
     return values
 
@@ -61,10 +67,12 @@ def _stored_digest(ds: h5py.Dataset) -> str | None:
 
 
 def _wrap(path: Path, err: Exception) -> DatasetError:
-    return DatasetError(f"{path}: cannot read episode ({type(err).__name__}: {err}). The file is damaged or incomplete: {_FIX}.")
+    return DatasetError(
+        f"{path}: cannot read episode ({type(err).__name__}: {err}). The file is damaged or incomplete: {_FIX}."
+    )
 
 
-def read_episode(path) -> dict:
+def read_episode(path: StrPath) -> dict[str, Any]:
     """Read one episode file completely: {"cars": [dict], "state": dict, "attrs": dict}.
 
     Every column is checked against its stored checksum (schema version 2), so this
@@ -79,8 +87,9 @@ def read_episode(path) -> dict:
             cars = []
             for c in range(int(attrs["num_cars"])):
                 g = schema.car_group(c)
-                cars.append({col.name: _read_checked(_dataset(f, f"{g}/{col.name}", col))
-                             for col in schema.CAR_COLUMNS})
+                cars.append(
+                    {col.name: _read_checked(_dataset(f, f"{g}/{col.name}", col)) for col in schema.CAR_COLUMNS}
+                )
             state = {col.name: _read_checked(_dataset(f, f"state/{col.name}", col)) for col in schema.STATE_COLUMNS}
     except schema.ChecksumMismatch as err:
         raise _wrap(path, err) from err
@@ -91,7 +100,7 @@ def read_episode(path) -> dict:
     return {"cars": cars, "state": state, "attrs": attrs}
 
 
-def _check_version(path: Path, attrs: dict) -> None:
+def _check_version(path: Path, attrs: dict[str, Any]) -> None:
     if attrs.get("schema_version") not in schema.READABLE_VERSIONS:
         raise DatasetError(
             f"{path}: schema_version {attrs.get('schema_version')!r}, this rc_testbed reads "
@@ -111,9 +120,9 @@ class Dataset:
     """
 
     dataset_dir: Path
-    meta: dict
+    meta: dict[str, Any]
     episodes: list[int]
-    episode_attrs: dict[int, dict]
+    episode_attrs: dict[int, dict[str, Any]]
     images: np.ndarray | None
     labels: np.ndarray
     executed: np.ndarray
@@ -128,14 +137,15 @@ class Dataset:
     track: np.ndarray
     time_s: np.ndarray
     mode_names: dict[int, str] = field(default_factory=lambda: dict(schema.MODE_NAMES))
-    crop: tuple = FULL_FRAME  # (top, bottom, left, right) kept of each frame while loading
+    crop: tuple[float, ...] = FULL_FRAME  # (top, bottom, left, right) kept of each frame while loading
 
     @property
     def num_frames(self) -> int:
         return int(self.labels.shape[0])
 
-    def windows(self, n_frames: int, stride: int = 1, gated_only: bool = True,
-                episodes=None) -> np.ndarray:
+    def windows(
+        self, n_frames: int, stride: int = 1, gated_only: bool = True, episodes: Iterable[int] | None = None
+    ) -> np.ndarray:
         """int64 indices of window end frames whose whole window lies in one segment.
 
         gated_only: keep only ends whose gate is set (earlier frames are inputs only).
@@ -146,15 +156,23 @@ class Dataset:
             mask &= np.isin(self.episode_id, np.asarray(list(episodes), dtype=np.int64))
         return windows.valid_window_ends(self.segment_start, n_frames, stride, mask)
 
-    def stack(self, indices, n_frames: int, stride: int = 1) -> np.ndarray:
+    def stack(self, indices: npt.ArrayLike, n_frames: int, stride: int = 1) -> np.ndarray:
         """uint8 (B, n_frames, H, W, 3) frame stacks ending at `indices`, oldest first."""
         if self.images is None:
             raise ValueError("dataset was opened with load_images=False")
         idx = windows.window_indices(indices, self.segment_start, n_frames, stride)
-        return self.images[idx]
+        frames: np.ndarray = self.images[idx]
+        return frames
 
 
-def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bool = True, crop=FULL_FRAME) -> Dataset:
+def open_dataset(
+    dataset_dir: StrPath,
+    image_size: int | Sequence[int] | None = None,
+    episodes: Iterable[int] | None = None,
+    *,
+    load_images: bool = True,
+    crop: Sequence[float] = FULL_FRAME,
+) -> Dataset:
     """Load a dataset folder into memory.
 
     image_size: None (as stored), an int (square) or (height, width) in pixels;
@@ -185,17 +203,17 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
             raise DatasetError(f"{root}: requested episode(s) {missing} not found in {episodes_dir(root)}")
     if not chosen:
         raise DatasetError(f"{root}: no complete episodes in {episodes_dir(root)} (run or resume `rc-testbed collect`)")
-    size = None
+    size: tuple[int, ...] | None = None
     if image_size is not None:
-        size = (int(image_size), int(image_size)) if np.isscalar(image_size) else tuple(int(s) for s in image_size)
+        size = (int(image_size), int(image_size)) if is_side(image_size) else tuple(int(s) for s in image_size)
     crop = tuple(float(v) for v in validate_crop(crop))
     if crop != FULL_FRAME and size is None:
         raise ValueError("crop needs an image_size to resize the crop to")
 
     small_names = [c.name for c in schema.CAR_COLUMNS if c.name != "images"]
-    parts: dict[str, list] = {n: [] for n in small_names + ["episode_id", "car"]}
-    episode_attrs: dict[int, dict] = {}
-    layout = []  # (path, car, n_frames, image HxW) for the image pass
+    parts: dict[str, list[np.ndarray]] = {n: [] for n in small_names + ["episode_id", "car"]}
+    episode_attrs: dict[int, dict[str, Any]] = {}
+    layout: list[tuple[Path, int, int, tuple[int, ...]]] = []  # (path, car, n_frames, image HxW) for the image pass
     for e in chosen:
         path = episode_path(root, e)
         try:
@@ -243,7 +261,11 @@ def open_dataset(dataset_dir, image_size=None, episodes=None, *, load_images: bo
     )
 
 
-def _load_images(layout: list, size: tuple[int, int] | None, crop=FULL_FRAME) -> np.ndarray:
+def _load_images(
+    layout: list[tuple[Path, int, int, tuple[int, ...]]],
+    size: tuple[int, ...] | None,
+    crop: Sequence[float] = FULL_FRAME,
+) -> np.ndarray:
     shapes = {hw for *_, hw in layout}
     if size is None and len(shapes) > 1:
         raise DatasetError(f"episodes store images of different sizes {sorted(shapes)}; pass image_size")
@@ -259,9 +281,9 @@ def _load_images(layout: list, size: tuple[int, int] | None, crop=FULL_FRAME) ->
                 expected = _stored_digest(ds)
                 digest = hashlib.sha256()
                 for s in range(0, t, _READ_BLOCK):
-                    block = ds[s: min(s + _READ_BLOCK, t)]
+                    block = ds[s : min(s + _READ_BLOCK, t)]
                     digest.update(np.ascontiguousarray(block).tobytes())
-                    out[pos + s: pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
+                    out[pos + s : pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
                 if expected is not None and digest.hexdigest() != expected:
                     raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")
         except (OSError, KeyError, ValueError, RuntimeError) as err:

@@ -13,7 +13,9 @@ width in pixels, ``nq``/``nv`` the scene's MuJoCo position and velocity sizes.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -30,12 +32,12 @@ FRAME_RATE_HZ = 25.0  # the paper's 80 FPS camera down-sampled to 25 Hz
 # stored (not names) so the column stays uint8; the table travels with every file
 # as the JSON attribute `mode_codes`, so files stay readable if codes are added.
 MODE_CODES: dict[str, int] = {
-    "lap": 0,        # normal lane keeping, no other car in the way
-    "recovery": 1,   # OP-CAS oscillatory lane-keep assist (Algorithm 1)
-    "overtake": 2,   # passing the other car in the free lane
-    "follow": 3,     # driving behind the other car (the slower leader)
-    "dart": 4,       # DART: noise injected into the executed command
-    "dagger": 5,     # the learner drives, the expert labels
+    "lap": 0,  # normal lane keeping, no other car in the way
+    "recovery": 1,  # OP-CAS oscillatory lane-keep assist (Algorithm 1)
+    "overtake": 2,  # passing the other car in the free lane
+    "follow": 3,  # driving behind the other car (the slower leader)
+    "dart": 4,  # DART: noise injected into the executed command
+    "dagger": 5,  # the learner drives, the expert labels
 }
 MODE_NAMES: dict[int, str] = {code: name for name, code in MODE_CODES.items()}
 
@@ -68,7 +70,7 @@ class Column:
 
     name: str
     dtype: str
-    shape: tuple
+    shape: tuple[str | int, ...]
     unit: str
     meaning: str
     label: bool = False
@@ -76,36 +78,65 @@ class Column:
 
 
 CAR_COLUMNS: tuple[Column, ...] = (
-    Column("images", "uint8", ("T", "H", "W", 3), "RGB 0-255",
-           "fisheye camera frame, gzip-compressed, one chunk per frame", finite=False),
-    Column("steering", "float32", ("T",), "unit-free [-1, 1]",
-           "label: the expert's clean intended steering command (sign as in the world's command mapping)", label=True),
-    Column("throttle", "float32", ("T",), "unit-free [-1, 1]",
-           "label: the expert's clean intended throttle (+1 = full forward)", label=True),
-    Column("executed_steering", "float32", ("T",), "unit-free [-1, 1]",
-           "steering actually applied (differs under DART noise or oscillation)"),
-    Column("executed_throttle", "float32", ("T",), "unit-free [-1, 1]",
-           "throttle actually applied"),
-    Column("gate", "bool", ("T",), "-",
-           "record button held: the frame is a training label", finite=False),
-    Column("mode", "uint8", ("T",), "code",
-           "what the expert was doing; codes in attribute mode_codes", finite=False),
-    Column("segment", "int32", ("T",), "id",
-           "contiguous run of this car's video with no reset; non-decreasing", finite=False),
-    Column("time_s", "float64", ("T",), "s",
-           "simulation time of the frame; increasing within a segment"),
+    Column(
+        "images",
+        "uint8",
+        ("T", "H", "W", 3),
+        "RGB 0-255",
+        "fisheye camera frame, gzip-compressed, one chunk per frame",
+        finite=False,
+    ),
+    Column(
+        "steering",
+        "float32",
+        ("T",),
+        "unit-free [-1, 1]",
+        "label: the expert's clean intended steering command (sign as in the world's command mapping)",
+        label=True,
+    ),
+    Column(
+        "throttle",
+        "float32",
+        ("T",),
+        "unit-free [-1, 1]",
+        "label: the expert's clean intended throttle (+1 = full forward)",
+        label=True,
+    ),
+    Column(
+        "executed_steering",
+        "float32",
+        ("T",),
+        "unit-free [-1, 1]",
+        "steering actually applied (differs under DART noise or oscillation)",
+    ),
+    Column("executed_throttle", "float32", ("T",), "unit-free [-1, 1]", "throttle actually applied"),
+    Column("gate", "bool", ("T",), "-", "record button held: the frame is a training label", finite=False),
+    Column("mode", "uint8", ("T",), "code", "what the expert was doing; codes in attribute mode_codes", finite=False),
+    Column(
+        "segment",
+        "int32",
+        ("T",),
+        "id",
+        "contiguous run of this car's video with no reset; non-decreasing",
+        finite=False,
+    ),
+    Column("time_s", "float64", ("T",), "s", "simulation time of the frame; increasing within a segment"),
     Column("speed_mps", "float32", ("T",), "m/s", "forward speed of the car"),
-    Column("pose", "float32", ("T", 3), "m, m, rad",
-           "x_m, y_m, yaw_rad in the world frame"),
-    Column("track", "float32", ("T", 3), "m, m, rad",
-           "progress_m along the centre line, lateral_offset_m from the centre line, heading_error_rad (signs as in the track geometry)"),
+    Column("pose", "float32", ("T", 3), "m, m, rad", "x_m, y_m, yaw_rad in the world frame"),
+    Column(
+        "track",
+        "float32",
+        ("T", 3),
+        "m, m, rad",
+        "progress_m along the centre line, lateral_offset_m from the centre line, heading_error_rad (signs as in the track geometry)",
+    ),
 )
 
 STATE_COLUMNS: tuple[Column, ...] = (
-    Column("qpos", "float64", ("T", "nq"), "MuJoCo units",
-           "scene generalised positions (mjData.qpos), to re-render frames"),
-    Column("qvel", "float64", ("T", "nv"), "MuJoCo units",
-           "scene generalised velocities (mjData.qvel)"),
+    Column(
+        "qpos", "float64", ("T", "nq"), "MuJoCo units", "scene generalised positions (mjData.qpos), to re-render frames"
+    ),
+    Column("qvel", "float64", ("T", "nv"), "MuJoCo units", "scene generalised velocities (mjData.qvel)"),
     Column("time_s", "float64", ("T",), "s", "simulation time of the frame"),
 )
 
@@ -123,7 +154,7 @@ def episode_filename(index: int) -> str:
     return f"episode_{index:06d}.h5"
 
 
-def _check_column(col: Column, value, where: str, dims: dict) -> None:
+def _check_column(col: Column, value: object, where: str, dims: dict[str, int]) -> None:
     """Check one array against its Column; binds free symbols into `dims`."""
     if not isinstance(value, np.ndarray):
         raise ValueError(f"{where}column {col.name!r}: expected a numpy array, got {type(value).__name__}")
@@ -148,12 +179,11 @@ def _check_column(col: Column, value, where: str, dims: dict) -> None:
         raise ValueError(f"{where}column {col.name!r}: contains NaN or infinity")
     if col.label and value.size and (value.min() < -1.0 or value.max() > 1.0):
         raise ValueError(
-            f"{where}column {col.name!r}: label outside [-1, 1] "
-            f"(min {value.min():.4g}, max {value.max():.4g})"
+            f"{where}column {col.name!r}: label outside [-1, 1] (min {value.min():.4g}, max {value.max():.4g})"
         )
 
 
-def _check_names(columns: dict, expected: tuple[str, ...], where: str) -> None:
+def _check_names(columns: Mapping[str, Any], expected: tuple[str, ...], where: str) -> None:
     missing = [n for n in expected if n not in columns]
     extra = [n for n in columns if n not in expected]
     if missing:
@@ -162,7 +192,7 @@ def _check_names(columns: dict, expected: tuple[str, ...], where: str) -> None:
         raise ValueError(f"{where}unknown column(s) {extra}; the schema has {list(expected)}")
 
 
-def validate_car(columns: dict, dims: dict, car: int = 0) -> None:
+def validate_car(columns: Mapping[str, Any], dims: dict[str, int], car: int = 0) -> None:
     """Validate one car's columns against the schema; raises ValueError naming the column.
 
     dims: shared symbol sizes (``T``, ``H``, ``W``) so all cars must agree.
@@ -184,14 +214,14 @@ def validate_car(columns: dict, dims: dict, car: int = 0) -> None:
         raise ValueError(f"{where}column 'time_s': not strictly increasing within a segment")
 
 
-def validate_state(state: dict, dims: dict) -> None:
+def validate_state(state: Mapping[str, Any], dims: dict[str, int]) -> None:
     """Validate the scene-level state columns; raises ValueError naming the column."""
     _check_names(state, STATE_COLUMN_NAMES, "state: ")
     for col in STATE_COLUMNS:
         _check_column(col, state[col.name], "state: ", dims)
 
 
-def validate_attrs(attrs: dict) -> None:
+def validate_attrs(attrs: Mapping[str, Any]) -> None:
     """Check the caller-supplied episode attributes."""
     missing = [k for k in REQUIRED_ATTRS if k not in attrs]
     if missing:
@@ -212,11 +242,13 @@ def validate_attrs(attrs: dict) -> None:
         raise ValueError(f"episode attrs: 'seed' must be an int, got {seed!r}")
 
 
-def validate_episode(cars: list, state: dict, attrs: dict) -> dict:
+def validate_episode(
+    cars: Sequence[Mapping[str, Any]], state: Mapping[str, Any], attrs: Mapping[str, Any]
+) -> dict[str, int]:
     """Validate a whole episode; returns the bound dims (T, H, W, nq, nv)."""
     if not cars:
         raise ValueError("episode has no cars")
-    dims: dict = {}
+    dims: dict[str, int] = {}
     for c, columns in enumerate(cars):
         validate_car(columns, dims, c)
     validate_state(state, dims)

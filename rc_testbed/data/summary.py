@@ -7,21 +7,26 @@ Images are not loaded, so a summary of a large dataset takes seconds.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rc_testbed.data import schema
 from rc_testbed.data.reader import open_dataset
 
+if TYPE_CHECKING:
+    from rc_testbed.atomic import StrPath
+
 HIST_BINS = 20  # over [-1, 1]: 0.1 wide
 
 
-def _share(count: int, total: int) -> dict:
+def _share(count: int, total: int) -> dict[str, Any]:
     return {"frames": int(count), "fraction": float(count) / total if total else 0.0}
 
 
-def summarize(dataset_dir, episodes=None) -> dict:
+def summarize(dataset_dir: StrPath, episodes: Iterable[int] | None = None) -> dict[str, Any]:
     """Summary figures of a dataset folder as a JSON-serialisable dict.
 
     frames: all cars' frames; duration_s: episode wall time (cars recorded at
@@ -35,13 +40,13 @@ def summarize(dataset_dir, episodes=None) -> dict:
         e: int(a.get("num_frames", int(np.sum((ds.episode_id == e) & (ds.car == 0)))))
         for e, a in ds.episode_attrs.items()
     }
-    modes = {}
+    modes: dict[str, dict[str, Any]] = {}
     for code in np.unique(ds.mode).tolist():
         sel = ds.mode == code
         entry = _share(int(sel.sum()), n)
         entry["gated_frames"] = int((sel & ds.gate).sum())
         modes[ds.mode_names.get(code, f"code_{code}")] = entry
-    plan_items: dict = {}
+    plan_items: dict[str, dict[str, Any]] = {}
     for e, attrs in ds.episode_attrs.items():
         item = plan_items.setdefault(str(attrs.get("plan_item", "?")), {"episodes": 0, "frames": 0})
         item["episodes"] += 1
@@ -76,7 +81,7 @@ def _bar(count: int, peak: int, width: int = 30) -> str:
     return "#" * (int(round(width * count / peak)) if peak else 0)
 
 
-def format_summary(summary: dict) -> str:
+def format_summary(summary: dict[str, Any]) -> str:
     """Human-readable text of a `summarize` dict."""
     s = summary
     lines = [
@@ -101,12 +106,12 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_summary(summary: dict, path) -> Path:
+def plot_summary(summary: dict[str, Any], path: StrPath) -> Path:
     """Save the steering and throttle label histograms as a PNG (matplotlib Agg)."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - matplotlib only for the plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib only for the plot
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
     for ax, (name, h) in zip(axes, summary["histograms"].items()):

@@ -9,13 +9,15 @@ re-collected (collection resumes and rewrites only missing episodes).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rc_testbed.atomic import TMP_PREFIX, StrPath
 from rc_testbed.data import schema
 from rc_testbed.data.reader import read_episode
 from rc_testbed.data.schema import DatasetError
-from rc_testbed.data.writer import TMP_PREFIX, episode_path, episodes_dir, finished_episodes, read_meta
+from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
 
 
 @dataclass
@@ -31,22 +33,25 @@ class VerifyReport:
         return not self.damaged
 
 
-def verify_dataset(dataset_dir, progress=None) -> VerifyReport:
+def verify_dataset(dataset_dir: StrPath, progress: Callable[[str], object] | None = None) -> VerifyReport:
     """Read back every episode of `dataset_dir`; `progress(name)` is called before each file."""
     root = Path(dataset_dir)
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist")
     meta = read_meta(root)
     if meta.get("schema_version") not in schema.READABLE_VERSIONS:
-        raise DatasetError(f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads "
-                           f"{list(schema.READABLE_VERSIONS)}")
+        raise DatasetError(
+            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads "
+            f"{list(schema.READABLE_VERSIONS)}"
+        )
     report = VerifyReport(root)
     indices = sorted(finished_episodes(root))
     names = {episode_path(root, i).name for i in indices}
     folder = episodes_dir(root)
     if folder.is_dir():
-        report.stray = sorted(p.name for p in folder.iterdir()
-                              if p.name not in names and not p.name.startswith(TMP_PREFIX))
+        report.stray = sorted(
+            p.name for p in folder.iterdir() if p.name not in names and not p.name.startswith(TMP_PREFIX)
+        )
     for index in indices:
         path = episode_path(root, index)
         if progress is not None:

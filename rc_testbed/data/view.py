@@ -16,21 +16,29 @@ the near-field lane lines the crop cuts away.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    from typing_extensions import TypeIs  # typing.TypeIs is Python 3.13+
 
 FULL_FRAME = (0.0, 1.0, 0.0, 1.0)
 FORWARD_CROP = (0.4, 0.9, 0.25, 0.75)
 
 
-def validate_crop(crop) -> tuple[float, float, float, float]:
+def validate_crop(crop: Iterable[float]) -> tuple[float, float, float, float]:
     top, bottom, left, right = (float(v) for v in crop)
     if not (0.0 <= top < bottom <= 1.0 and 0.0 <= left < right <= 1.0):
-        raise ValueError(f"crop must be (top, bottom, left, right) fractions with top < bottom, left < right, got {crop}")
+        raise ValueError(
+            f"crop must be (top, bottom, left, right) fractions with top < bottom, left < right, got {crop}"
+        )
     return top, bottom, left, right
 
 
-def crop_box(height: int, width: int, crop) -> tuple[int, int, int, int]:
+def crop_box(height: int, width: int, crop: Iterable[float]) -> tuple[int, int, int, int]:
     """Pixel rows [r0, r1) and columns [c0, c1) of `crop` in a height x width frame."""
     top, bottom, left, right = validate_crop(crop)
     r0, r1 = int(round(top * height)), int(round(bottom * height))
@@ -38,13 +46,18 @@ def crop_box(height: int, width: int, crop) -> tuple[int, int, int, int]:
     return r0, max(r1, r0 + 1), c0, max(c1, c0 + 1)
 
 
-def prepare_frames(images: np.ndarray, size, crop=FULL_FRAME) -> np.ndarray:
+def is_side(size: int | Sequence[int]) -> TypeIs[int]:
+    """True when `size` is one side length (an int, numpy integers included), not a (height, width) pair."""
+    return np.isscalar(size)
+
+
+def prepare_frames(images: np.ndarray, size: int | Sequence[int], crop: Sequence[float] = FULL_FRAME) -> np.ndarray:
     """uint8 (..., H, W, 3) -> uint8 (..., h, w, 3): crop, then cv2.INTER_AREA resize.
 
     `size` is an int (square) or (h, w). Returns a view of `images` when nothing
     needs resampling, so callers that copy the result anyway pay for one copy only.
     """
-    h, w = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
+    h, w = (size, size) if is_side(size) else (int(size[0]), int(size[1]))
     if tuple(crop) != FULL_FRAME:
         r0, r1, c0, c1 = crop_box(images.shape[-3], images.shape[-2], crop)
         images = images[..., r0:r1, c0:c1, :]
@@ -56,6 +69,6 @@ def prepare_frames(images: np.ndarray, size, crop=FULL_FRAME) -> np.ndarray:
     return resized.reshape(*images.shape[:-3], h, w, 3)
 
 
-def prepare_frame(image: np.ndarray, size: int, crop=FULL_FRAME) -> np.ndarray:
+def prepare_frame(image: np.ndarray, size: int, crop: Sequence[float] = FULL_FRAME) -> np.ndarray:
     """uint8 (H, W, 3) -> contiguous uint8 (size, size, 3): prepare_frames for one frame."""
     return np.ascontiguousarray(prepare_frames(image, size, crop))

@@ -15,6 +15,7 @@ car or episode boundary.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
 def segment_starts(*keys: np.ndarray) -> np.ndarray:
@@ -52,8 +53,9 @@ def window_offsets(n_frames: int, stride: int = 1) -> np.ndarray:
     return -np.arange(n_frames - 1, -1, -1, dtype=np.int64) * int(stride)
 
 
-def valid_window_ends(segment_start: np.ndarray, n_frames: int, stride: int = 1,
-                      mask: np.ndarray | None = None) -> np.ndarray:
+def valid_window_ends(
+    segment_start: np.ndarray, n_frames: int, stride: int = 1, mask: np.ndarray | None = None
+) -> np.ndarray:
     """Indices i whose whole window lies in one segment (and, if given, mask[i]).
 
     segment_start: int (N,) as from `segment_starts`.
@@ -69,11 +71,11 @@ def valid_window_ends(segment_start: np.ndarray, n_frames: int, stride: int = 1,
         if mask.shape != ok.shape:
             raise ValueError(f"mask shape {mask.shape} != segment_start shape {ok.shape}")
         ok &= mask
-    return idx[ok]
+    ends: np.ndarray = idx[ok]
+    return ends
 
 
-def window_indices(ends: np.ndarray, segment_start: np.ndarray, n_frames: int,
-                   stride: int = 1) -> np.ndarray:
+def window_indices(ends: npt.ArrayLike, segment_start: np.ndarray, n_frames: int, stride: int = 1) -> np.ndarray:
     """Flat frame indices of each window, oldest first: int64 (B, n_frames).
 
     Raises ValueError if any window would leave its segment, so a caller cannot
@@ -83,7 +85,7 @@ def window_indices(ends: np.ndarray, segment_start: np.ndarray, n_frames: int,
     segment_start = np.asarray(segment_start, dtype=np.int64)
     if ends.size and (ends.min() < 0 or ends.max() >= len(segment_start)):
         raise ValueError(f"window end out of range [0, {len(segment_start)})")
-    idx = ends[:, None] + window_offsets(n_frames, stride)[None, :]  # (B, n_frames)
+    idx: np.ndarray = ends[:, None] + window_offsets(n_frames, stride)[None, :]  # (B, n_frames)
     bad = idx[:, 0] < segment_start[ends]
     if np.any(bad):
         raise ValueError(

@@ -16,11 +16,18 @@ import json
 import re
 import time
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
 
-from rc_testbed.atomic import TMP_PREFIX, ensure_free_space, write_atomic, write_text_atomic
+from rc_testbed.atomic import (
+    StrPath,
+    ensure_free_space,
+    remove_stale_temporaries,
+    write_atomic,
+    write_text_atomic,
+)
 from rc_testbed.data import schema
 from rc_testbed.data.schema import DatasetError
 
@@ -29,43 +36,39 @@ META_FILENAME = "dataset.json"
 _EPISODE_RE = re.compile(r"^episode_(\d{6,})\.h5$")
 
 
-def episodes_dir(dataset_dir) -> Path:
+def episodes_dir(dataset_dir: StrPath) -> Path:
     return Path(dataset_dir) / EPISODES_DIRNAME
 
 
-def episode_path(dataset_dir, index: int) -> Path:
+def episode_path(dataset_dir: StrPath, index: int) -> Path:
     return episodes_dir(dataset_dir) / schema.episode_filename(index)
 
 
-def read_meta(dataset_dir) -> dict:
+def read_meta(dataset_dir: StrPath) -> dict[str, Any]:
     """The dataset.json dict; DatasetError when it is missing or unreadable."""
     path = Path(dataset_dir) / META_FILENAME
     if not path.is_file():
         raise DatasetError(
-            f"{path} not found: {dataset_dir} is not an rc_testbed dataset "
-            "(run `rc-testbed collect` to create one)"
+            f"{path} not found: {dataset_dir} is not an rc_testbed dataset (run `rc-testbed collect` to create one)"
         )
     try:
-        return json.loads(path.read_text())
+        meta: dict[str, Any] = json.loads(path.read_text())
+        return meta
     except (OSError, ValueError) as err:
         raise DatasetError(f"{path} is unreadable ({err}); restore it or re-run collect in a new folder") from err
 
 
-def clean_temporaries(dataset_dir) -> list[Path]:
+def clean_temporaries(dataset_dir: StrPath) -> list[Path]:
     """Delete leftover temporaries of killed writes; returns what was removed.
 
     Call it only while no other process writes into this dataset (init_dataset does).
     """
-    removed = []
-    for folder in (Path(dataset_dir), episodes_dir(dataset_dir)):
-        if folder.is_dir():
-            for p in folder.glob(TMP_PREFIX + "*"):
-                p.unlink(missing_ok=True)
-                removed.append(p)
-    return removed
+    return remove_stale_temporaries(dataset_dir) + remove_stale_temporaries(episodes_dir(dataset_dir))
 
 
-def init_dataset(dataset_dir, meta: dict, growable: tuple[str, ...] = ("episodes",)) -> dict:
+def init_dataset(
+    dataset_dir: StrPath, meta: dict[str, Any], growable: tuple[str, ...] = ("episodes",)
+) -> dict[str, Any]:
     """Create (or reopen for resume) a dataset folder; returns the stored metadata.
 
     meta: JSON-serialisable dict, typically {"config": {...}, "seed": int, ...}.
@@ -105,8 +108,11 @@ def init_dataset(dataset_dir, meta: dict, growable: tuple[str, ...] = ("episodes
                     f"{meta_path}: existing dataset was made with other settings ({listing}); "
                     "resume with the same settings or collect into a new folder"
                 )
-            grown = {key: new_config[key] for key in changed
-                     if isinstance(new_config.get(key), int | float) and new_config[key] > old["config"].get(key, 0)}
+            grown = {
+                key: new_config[key]
+                for key in changed
+                if isinstance(new_config.get(key), int | float) and new_config[key] > old["config"].get(key, 0)
+            }
             if grown:
                 # Asking for more episodes grows the dataset: the stored config says how many were asked for.
                 old["config"].update(grown)
@@ -115,10 +121,12 @@ def init_dataset(dataset_dir, meta: dict, growable: tuple[str, ...] = ("episodes
         clean_temporaries(root)
         return old
     if "schema_version" in meta and meta["schema_version"] != schema.SCHEMA_VERSION:
-        raise DatasetError(f"meta asks for schema_version {meta['schema_version']!r}; this writer is {schema.SCHEMA_VERSION}")
+        raise DatasetError(
+            f"meta asks for schema_version {meta['schema_version']!r}; this writer is {schema.SCHEMA_VERSION}"
+        )
     episodes_dir(root).mkdir(parents=True, exist_ok=True)
     clean_temporaries(root)
-    stored = _jsonable(dict(meta))
+    stored: dict[str, Any] = _jsonable(dict(meta))
     stored["schema_version"] = schema.SCHEMA_VERSION
     stored.setdefault("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     stored.setdefault("frame_rate_hz", schema.FRAME_RATE_HZ)
@@ -126,7 +134,7 @@ def init_dataset(dataset_dir, meta: dict, growable: tuple[str, ...] = ("episodes
     return stored
 
 
-def update_meta(dataset_dir, key: str, value) -> dict:
+def update_meta(dataset_dir: StrPath, key: str, value: Any) -> dict[str, Any]:
     """Set one top-level entry of dataset.json (atomically); "config", "seed" and the version are refused."""
     if key in ("config", "seed", "schema_version"):
         raise ValueError(f"dataset.json's {key!r} describes how the dataset was made and cannot be changed")
@@ -137,9 +145,9 @@ def update_meta(dataset_dir, key: str, value) -> dict:
     return meta
 
 
-def config_differences(old: dict, new: dict, prefix: str = "") -> list[str]:
+def config_differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
     """Dotted keys whose values differ between two JSON dicts (nested dicts compared key by key)."""
-    keys = []
+    keys: list[str] = []
     for key in sorted(set(old) | set(new)):
         a, b = old.get(key, _MISSING), new.get(key, _MISSING)
         if isinstance(a, dict) and isinstance(b, dict):
@@ -152,8 +160,8 @@ def config_differences(old: dict, new: dict, prefix: str = "") -> list[str]:
 _MISSING = "<absent>"
 
 
-def _lookup(config: dict, dotted: str):
-    value = config
+def _lookup(config: dict[str, Any], dotted: str) -> Any:
+    value: Any = config
     for part in dotted.split("."):
         if not isinstance(value, dict) or part not in value:
             return _MISSING
@@ -161,12 +169,12 @@ def _lookup(config: dict, dotted: str):
     return value
 
 
-def _jsonable(value):
+def _jsonable(value: Any) -> Any:
     """Round-trip through JSON so comparisons see what is stored (tuples -> lists)."""
     return json.loads(json.dumps(value, default=_json_default))
 
 
-def _json_default(obj):
+def _json_default(obj: object) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -174,12 +182,12 @@ def _json_default(obj):
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
 
 
-def finished_episodes(dataset_dir) -> set[int]:
+def finished_episodes(dataset_dir: StrPath) -> set[int]:
     """Indices of complete episodes (by file name only: only complete ones are ever renamed in)."""
     folder = episodes_dir(dataset_dir)
     if not folder.is_dir():
         return set()
-    found = set()
+    found: set[int] = set()
     for p in folder.iterdir():
         m = _EPISODE_RE.match(p.name)
         if m:
@@ -187,7 +195,9 @@ def finished_episodes(dataset_dir) -> set[int]:
     return found
 
 
-def _write_file(path: Path, index: int, cars: list, state: dict, attrs: dict) -> None:
+def _write_file(
+    path: Path, index: int, cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray], attrs: dict[str, Any]
+) -> None:
     with h5py.File(path, "w") as f:
         f.attrs["schema_version"] = schema.SCHEMA_VERSION
         f.attrs["episode_index"] = int(index)
@@ -207,7 +217,9 @@ def _write_file(path: Path, index: int, cars: list, state: dict, attrs: dict) ->
                 if col.name == "images":
                     # One chunk per frame: loading any frame range decompresses only it.
                     ds = group.create_dataset(
-                        col.name, data=data, chunks=(1, *data.shape[1:]),
+                        col.name,
+                        data=data,
+                        chunks=(1, *data.shape[1:]),
                         compression=schema.IMAGE_COMPRESSION,
                         compression_opts=schema.IMAGE_COMPRESSION_LEVEL,
                     )
@@ -224,8 +236,15 @@ def _write_file(path: Path, index: int, cars: list, state: dict, attrs: dict) ->
             ds.attrs[schema.CHECKSUM_ATTR] = schema.column_digest(np.asarray(state[col.name], dtype=col.dtype))
 
 
-def write_episode(dataset_dir, index: int, cars: list[dict[str, np.ndarray]],
-                  state: dict[str, np.ndarray], attrs: dict, *, overwrite: bool = False) -> Path:
+def write_episode(
+    dataset_dir: StrPath,
+    index: int,
+    cars: list[dict[str, np.ndarray]],
+    state: dict[str, np.ndarray],
+    attrs: dict[str, Any],
+    *,
+    overwrite: bool = False,
+) -> Path:
     """Validate and atomically write one episode; returns its final path.
 
     cars: one dict of columns per car (schema.CAR_COLUMNS), all with the same T.

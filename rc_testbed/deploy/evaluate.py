@@ -2,7 +2,7 @@
 
 Trial k of an evaluation with `--seed s` runs the task with the episode seed
 1,000,000 + 1000 s + k: collection seeds are all below 1,000,000
-(collect.plan.MAX_COLLECTION_SEED), so no trial repeats a training episode.
+(data.episodes.MAX_COLLECTION_SEED), so no trial repeats a training episode.
 An overtake trial lasts `trial_seconds` (default 12 s: the approach, the pass and
 several seconds of driving after it); a lane-keep trial is one full lap.
 
@@ -15,29 +15,50 @@ further suite keywords (e.g. `{"randomization": "appearance"}`).
 
 from __future__ import annotations
 
+import hashlib
+import os
 import sys
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from rc_testbed import suite
-from rc_testbed.atomic import write_json_atomic, write_text_atomic
-from rc_testbed.collect.plan import MAX_COLLECTION_SEED
+from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic, write_text_atomic
+from rc_testbed.data.episodes import MAX_COLLECTION_SEED
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
-from rc_testbed.deploy.policies import load_policy
+from rc_testbed.deploy.policies import cached_policy, load_policy
 from rc_testbed.workers import pool as worker_pool
 from rc_testbed.world.interface import get_profile
 
 RESULTS_SCHEMA_VERSION = 1
 RESULT_KEYS = (
-    "schema_version", "task", "policy", "trials", "successful_overtakes", "successes", "collisions",
-    "off_track", "top_speed_kmh", "lane_departures", "mean_abs_cross_track_m", "laps", "lap_times_s",
-    "status_counts", "per_trial", "timing", "config", "vehicle_interface", "policy_file",
+    "schema_version",
+    "task",
+    "policy",
+    "trials",
+    "successful_overtakes",
+    "successes",
+    "collisions",
+    "off_track",
+    "top_speed_kmh",
+    "lane_departures",
+    "mean_abs_cross_track_m",
+    "laps",
+    "lap_times_s",
+    "status_counts",
+    "per_trial",
+    "timing",
+    "config",
+    "vehicle_interface",
+    "policy_file",
 )
 # The paper's Table II (20 autonomous laps each).
-PAPER_TABLE_II = {
+PAPER_TABLE_II: dict[str, dict[str, Any]] = {
     "overtake_straight": {"case": "A (straight)", "successful": 19, "collisions": 1, "top_speed_kmh": 24},
     "overtake_corner": {"case": "B (corner)", "successful": 16, "collisions": 4, "top_speed_kmh": 24},
 }
@@ -84,8 +105,11 @@ def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
     if config.compute_ms is not None:
         base = get_profile(config.interface)
         compute_s = config.compute_ms / 1000.0
-        kwargs["interface"] = {"base": config.interface, "compute_s": compute_s,
-                               "compute_jitter_s": min(base.compute_jitter_s, compute_s)}
+        kwargs["interface"] = {
+            "base": config.interface,
+            "compute_s": compute_s,
+            "compute_jitter_s": min(base.compute_jitter_s, compute_s),
+        }
     if config.latency_ms is not None:
         kwargs["latency_s"] = config.latency_ms / 1000.0
     if kind == "overtake":
@@ -101,10 +125,10 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     With `config.workers` > 1 the trials run in that many processes, each loading
     `policy_spec` itself (a `policy` object given here always runs in this process).
     """
-    from tqdm import tqdm
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out_dir)  # what a killed run left half-written
     parallel = config.workers > 1 and policy is None and config.trials > 1
     if not parallel:
         policy = policy or load_policy(policy_spec, device=config.device)
@@ -134,10 +158,15 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     # Atomic: a run killed while writing leaves no half-written results for a resume to trip on.
     write_text_atomic(out_dir / "table.md", markdown_table([results]))
     write_json_atomic(out_dir / "results.json", results)
-    from rc_testbed.deploy.plots import plot_trajectories
+    from rc_testbed.deploy.plots import plot_trajectories  # noqa: PLC0415 - matplotlib only when a plot is drawn
 
-    plot_trajectories(track, [np.asarray(t.poses) for t in traces], [r["status"] for r in rows],
-                      out_dir / "trajectories.png", title=f"{results['policy']} on {config.task}")
+    plot_trajectories(
+        track,
+        [np.asarray(t.poses) for t in traces],
+        [r["status"] for r in rows],
+        out_dir / "trajectories.png",
+        title=f"{results['policy']} on {config.task}",
+    )
     return results
 
 
@@ -149,7 +178,7 @@ def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
     try:
         recorder = None
         if trial == config.video_trial:
-            from rc_testbed.deploy.video import FrameRecorder
+            from rc_testbed.deploy.video import FrameRecorder  # noqa: PLC0415 - video (an extra renderer) only when asked
 
             recorder = FrameRecorder(env)
         trace = run_episode(env, policy, realtime=config.realtime, video=recorder)
@@ -158,7 +187,7 @@ def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
         row["seed"] = trial_seed(config.seed, trial)
         if recorder is not None:
             recorder.close()
-            from rc_testbed.deploy.video import write_video
+            from rc_testbed.deploy.video import write_video  # noqa: PLC0415 - video (imageio, ffmpeg) only when asked
 
             row["video"] = write_video(Path(out_dir) / f"trial_{trial:02d}.mp4", trace.frames)
             trace.frames.clear()
@@ -168,9 +197,6 @@ def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
 
 
 def _trial_job(job):
-    import os
-
-    from rc_testbed.deploy.policies import cached_policy
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     spec, config, trial, out_dir = job
@@ -178,9 +204,10 @@ def _trial_job(job):
     return (*run_trial(policy, config, trial, out_dir), getattr(policy, "name", spec))
 
 
-def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool,
-              timing: dict | None = None) -> dict:
-    statuses = {}
+def aggregate(
+    rows: list[dict], config: EvalConfig, policy_name: str, is_overtake: bool, timing: dict | None = None
+) -> dict:
+    statuses: dict[str, int] = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
     return {
@@ -206,8 +233,10 @@ def aggregate(rows: list[dict], config: EvalConfig, policy_name: str, is_overtak
 
 def markdown_table(results: list[dict]) -> str:
     """Table II form: successful overtakes out of N, collisions, top speed, plus our extra columns."""
-    header = ("| task | policy | successes / trials | collisions | top speed (km/h) | lane departures "
-              "| mean abs cross-track (m) | laps | statuses | paper (success / collisions / km/h) |")
+    header = (
+        "| task | policy | successes / trials | collisions | top speed (km/h) | lane departures "
+        "| mean abs cross-track (m) | laps | statuses | paper (success / collisions / km/h) |"
+    )
     lines = [header, "|" + "---|" * 10]
     for r in results:
         paper = PAPER_TABLE_II.get(r["task"])
@@ -223,7 +252,6 @@ def markdown_table(results: list[dict]) -> str:
 
 def measured_compute_ms(policy, image_size: int = 160, calls: int = 30) -> float:
     """Median wall time (ms) of one `act` of a camera policy on this machine, on a synthetic frame."""
-    import time
 
     frame = np.random.default_rng(0).integers(0, 255, (image_size, image_size, 3), dtype=np.uint8)
     policy.reset()
@@ -237,7 +265,6 @@ def measured_compute_ms(policy, image_size: int = 160, calls: int = 30) -> float
 
 def policy_file_identity(policy_spec: str) -> dict | None:
     """Path and SHA-256 of a checkpoint policy (None for the expert): a resume can tell a retrained file."""
-    import hashlib
 
     path = Path(policy_spec)
     if policy_spec == "expert" or not path.is_file():

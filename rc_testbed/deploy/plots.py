@@ -32,16 +32,20 @@ def plot_trajectories(track: TrackConfig, trajectories: list[np.ndarray], status
     if trajectories:
         first = trajectories[0]
         for car in range(first.shape[1]):
-            axes[0].plot(first[:, car, 0], first[:, car, 1], color=CAR_COLOURS[car % 4], lw=1.6,
-                         label=("ego" if car == 0 else f"car {car}"))
+            axes[0].plot(
+                first[:, car, 0],
+                first[:, car, 1],
+                color=CAR_COLOURS[car % 4],
+                lw=1.6,
+                label=("ego" if car == 0 else f"car {car}"),
+            )
             axes[0].plot(first[0, car, 0], first[0, car, 1], "o", color=CAR_COLOURS[car % 4])
         axes[0].legend(loc="upper right")
         axes[0].set_title(f"trial 0 ({statuses[0]})")
     draw_track(axes[1], track)
     for trajectory, status in zip(trajectories, statuses):
         good = status in ("overtake_complete", "lap_complete", "time_up")
-        axes[1].plot(trajectory[:, 0, 0], trajectory[:, 0, 1], color="tab:red" if good else "black",
-                     alpha=0.35, lw=1.0)
+        axes[1].plot(trajectory[:, 0, 0], trajectory[:, 0, 1], color="tab:red" if good else "black", alpha=0.35, lw=1.0)
     axes[1].set_title(f"ego paths, {len(trajectories)} trials (black: crashed / off track)")
     fig.suptitle(title)
     fig.tight_layout()

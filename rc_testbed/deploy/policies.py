@@ -7,11 +7,13 @@ the expert reads the simulator state (it is the upper bound, not a camera policy
 
 from __future__ import annotations
 
-import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
+
+from rc_testbed.drivers.overtake import OvertakeDriver
+from rc_testbed.world.track import LANES, lane_center_offset
 
 
 class CheckpointPolicy:
@@ -24,8 +26,8 @@ class CheckpointPolicy:
         self.name = name
 
     @classmethod
-    def from_path(cls, path, device: str = "cpu") -> "CheckpointPolicy":
-        from rc_testbed.policy.inference import DrivingPolicy
+    def from_path(cls, path, device: str = "cpu") -> CheckpointPolicy:
+        from rc_testbed.policy.inference import DrivingPolicy  # noqa: PLC0415 - torch only when a network drives
 
         path = Path(path)
         driver = DrivingPolicy.from_checkpoint(path, device=device)
@@ -61,8 +63,6 @@ class ExpertPolicy:
 
 
 def _expert_for(physics):
-    from rc_testbed.drivers.overtake import OvertakeDriver
-    from rc_testbed.world.track import lane_center_offset, LANES
 
     # The expert keeps the lane the ego started in (the nearest lane centre).
     lateral = physics.car_state(0).lateral_m
@@ -90,28 +90,31 @@ def load_policy(spec: str, device: str = "cpu"):
     """'expert' or the path of a checkpoint written by `rc-testbed train`."""
     if spec == "expert":
         return ExpertPolicy()
+    return CheckpointPolicy.from_path(resolve_checkpoint(spec), device=device)
+
+
+def resolve_checkpoint(spec: str) -> Path:
+    """The checkpoint a policy spec names: a file, or a run folder's best.pt (else its checkpoint.pt)."""
     path = Path(spec)
     if path.is_dir():
         candidates = [path / "best.pt", path / "checkpoint.pt"]
         path = next((c for c in candidates if c.exists()), path / "best.pt")
     if not path.exists():
         raise FileNotFoundError(f"policy {spec!r} is neither 'expert' nor an existing checkpoint (looked for {path})")
-    return CheckpointPolicy.from_path(path, device=device)
-
-
-_LOADED: dict[tuple, object] = {}  # the policy a worker process loaded last
+    return path
 
 
 def cached_policy(spec: str, device: str = "cpu"):
-    """`load_policy`, loaded once per process (worker processes reuse it across jobs).
+    """`load_policy`, with the network loaded once per process (worker processes reuse it across jobs).
 
-    Keyed by the checkpoint file's identity too, so a retrained RUN/best.pt is reloaded.
+    The cache is the policy layer's (`policy.inference.cached_driving_policy`, keyed by the
+    file's identity, so a retrained RUN/best.pt is loaded again).
     """
-    key = (spec, device)
-    if spec != "expert":
-        stat = os.stat(spec)
-        key = (os.path.abspath(spec), device, stat.st_mtime_ns, stat.st_size)
-    if key not in _LOADED:
-        _LOADED.clear()
-        _LOADED[key] = load_policy(spec, device=device)
-    return _LOADED[key]
+    if spec == "expert":
+        return ExpertPolicy()
+    # Here, not at the top: evaluating the expert needs no torch.
+    from rc_testbed.policy.inference import cached_driving_policy  # noqa: PLC0415 - torch only when a network drives
+
+    path = resolve_checkpoint(spec)
+    driver = cached_driving_policy(path, device=device)
+    return CheckpointPolicy(driver, f"{driver.config.arch}:{path.parent.name}/{path.name}")

@@ -17,14 +17,16 @@ A rerun into the same folder resumes: finished cells are read back, not rerun.
 from __future__ import annotations
 
 import json
+import logging
 import re
-import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate, policy_file_identity
 from rc_testbed.deploy.stats import format_rate, wilson_interval
+
+logger = logging.getLogger(__name__)
 
 CASES = ("overtake_straight", "overtake_corner", "lane_keep")
 MOVING_CASES = ("overtake_straight_moving", "overtake_corner_moving")
@@ -101,9 +103,18 @@ def policy_label(spec: str) -> str:
 
 
 def eval_config(cell: Cell, config: RobustnessConfig) -> EvalConfig:
-    return EvalConfig(task=cell.task, trials=config.trials, seed=config.seed, trial_seconds=config.trial_seconds,
-                      interface=cell.interface, latency_ms=cell.latency_ms, task_kwargs=cell.kwargs(),
-                      video_trial=None, device=config.device, workers=config.workers)
+    return EvalConfig(
+        task=cell.task,
+        trials=config.trials,
+        seed=config.seed,
+        trial_seconds=config.trial_seconds,
+        interface=cell.interface,
+        latency_ms=cell.latency_ms,
+        task_kwargs=cell.kwargs(),
+        video_trial=None,
+        device=config.device,
+        workers=config.workers,
+    )
 
 
 def differing_keys(stored: dict, wanted: dict, ignore=()) -> list[str]:
@@ -126,8 +137,10 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
     if top_path.exists():
         diff = differing_keys(json.loads(top_path.read_text()), top, RESUME_IGNORED_KEYS)
         if diff:
-            raise ValueError(f"{out_dir} holds a robustness run with other settings ({', '.join(diff)}); "
-                             "use another --out or delete it")
+            raise ValueError(
+                f"{out_dir} holds a robustness run with other settings ({', '.join(diff)}); "
+                "use another --out or delete it"
+            )
     cells = robustness_matrix(config.quick)
     identity = {spec: policy_file_identity(spec) for spec in policies}
     jobs, results = [], {}
@@ -142,23 +155,26 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
                 if diff:
                     raise ValueError(f"{done} was made with another evaluation config ({', '.join(diff)})")
                 if stored.get("policy_file") != identity[spec]:
-                    raise ValueError(f"{done} was made with another {spec} (its checkpoint's SHA-256 differs): "
-                                     "use another --out for the retrained policy")
+                    raise ValueError(
+                        f"{done} was made with another {spec} (its checkpoint's SHA-256 differs): "
+                        "use another --out for the retrained policy"
+                    )
                 results[(policy_label(spec), cell)] = stored
             else:
                 jobs.append((spec, cell, wanted, folder))
     write_json_atomic(top_path, top)
     for i, (spec, cell, wanted, folder) in enumerate(jobs, 1):
         if progress:
-            print(f"[robustness {i}/{len(jobs)}] {policy_label(spec)} on {cell.name}", file=sys.stderr)
+            logger.info("[robustness %d/%d] %s on %s", i, len(jobs), policy_label(spec), cell.name)
         results[(policy_label(spec), cell)] = evaluate(spec, wanted, folder, progress=progress)
-    rows = summarise({key: results[key] for key in
-                      ((policy_label(spec), cell) for spec in policies for cell in cells)})
+    rows = summarise({key: results[key] for key in ((policy_label(spec), cell) for spec in policies for cell in cells)})
     report = {"policy": policy_spec, "config": config.to_dict(), "rows": rows}
     write_json_atomic(out_dir / "robustness.json", report)
-    note = (f"Made by `run_robustness` (rc_testbed.deploy.robustness) for policy `{policy_spec}` with "
-            f"{json.dumps(config.to_dict())}; every cell drives the same trial seeds. Success: k/n with its "
-            "95 % Wilson interval. Paper: the real car's Table II (20 laps), for comparison with the overtake rows.")
+    note = (
+        f"Made by `run_robustness` (rc_testbed.deploy.robustness) for policy `{policy_spec}` with "
+        f"{json.dumps(config.to_dict())}; every cell drives the same trial seeds. Success: k/n with its "
+        "95 % Wilson interval. Paper: the real car's Table II (20 laps), for comparison with the overtake rows."
+    )
     write_text_atomic(out_dir / "robustness.md", markdown(rows, note))
     plot_delay_curves(rows, out_dir / "robustness.png")
     return report
@@ -177,11 +193,24 @@ def summarise(results_by_cell: dict) -> list[dict]:
     rows = []
     for (policy, cell), r in results_by_cell.items():
         low, high = wilson_interval(r["successes"], r["trials"])
-        rows.append({"policy": policy, "cell": cell.name, "task": cell.task, "variant": cell.variant,
-                     "interface": cell.interface, "latency_ms": cell.latency_ms, "task_kwargs": cell.kwargs(),
-                     "successes": r["successes"], "trials": r["trials"], "success_rate": r["successes"] / r["trials"],
-                     "wilson_low": low, "wilson_high": high, "collisions": r["collisions"],
-                     "off_track": r["off_track"]})
+        rows.append(
+            {
+                "policy": policy,
+                "cell": cell.name,
+                "task": cell.task,
+                "variant": cell.variant,
+                "interface": cell.interface,
+                "latency_ms": cell.latency_ms,
+                "task_kwargs": cell.kwargs(),
+                "successes": r["successes"],
+                "trials": r["trials"],
+                "success_rate": r["successes"] / r["trials"],
+                "wilson_low": low,
+                "wilson_high": high,
+                "collisions": r["collisions"],
+                "off_track": r["off_track"],
+            }
+        )
     return rows
 
 
@@ -197,8 +226,11 @@ def markdown(rows: list[dict], note: str = "") -> str:
         parts = [cell]
         for policy in policies:
             row = by_key.get((policy, cell))
-            parts += ([format_rate(row["successes"], row["trials"]), str(row["collisions"]), str(row["off_track"])]
-                      if row else ["-", "-", "-"])
+            parts += (
+                [format_rate(row["successes"], row["trials"]), str(row["collisions"]), str(row["off_track"])]
+                if row
+                else ["-", "-", "-"]
+            )
         paper = PAPER_TABLE_II.get(tasks[cell])
         parts.append(format_rate(paper["successful"], 20) if paper else "-")
         lines.append(f"| {' | '.join(parts)} |")
@@ -207,10 +239,10 @@ def markdown(rows: list[dict], note: str = "") -> str:
 
 def plot_delay_curves(rows: list[dict], path) -> Path:
     """Success rate against the mean delay (ms), one colour per case, the expert dashed, the paper as markers."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - matplotlib only for the figure
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib only for the figure
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     delay_rows = [r for r in rows if r["variant"].startswith("delay_")]
@@ -218,22 +250,38 @@ def plot_delay_curves(rows: list[dict], path) -> Path:
     colours = {task: f"C{i}" for i, task in enumerate(tasks)}
     for policy in dict.fromkeys(r["policy"] for r in delay_rows):
         for task in tasks:
-            line = sorted((r for r in delay_rows if r["policy"] == policy and r["task"] == task),
-                          key=lambda r: r["latency_ms"])
+            line = sorted(
+                (r for r in delay_rows if r["policy"] == policy and r["task"] == task), key=lambda r: r["latency_ms"]
+            )
             if not line:
                 continue
             # Shift each case by a small step (1.5 ms) so overlapping error bars stay readable.
             dodge = 1.5 * (tasks.index(task) - (len(tasks) - 1) / 2)
             x = [r["latency_ms"] + dodge for r in line]
             y = [r["success_rate"] for r in line]
-            err = [[r["success_rate"] - r["wilson_low"] for r in line],
-                   [r["wilson_high"] - r["success_rate"] for r in line]]
-            ax.errorbar(x, y, yerr=err, color=colours[task], ls="--" if policy == "expert" else "-",
-                        marker="o", capsize=3, label=f"{policy}, {task}")
+            err = [
+                [r["success_rate"] - r["wilson_low"] for r in line],
+                [r["wilson_high"] - r["success_rate"] for r in line],
+            ]
+            ax.errorbar(
+                x,
+                y,
+                yerr=err,
+                color=colours[task],
+                ls="--" if policy == "expert" else "-",
+                marker="o",
+                capsize=3,
+                label=f"{policy}, {task}",
+            )
     for task, paper in PAPER_TABLE_II.items():
         if task in colours:  # the real car's rate at its own (unknown to us) delay: a reference level
-            ax.axhline(paper["successful"] / 20, color=colours[task], ls=":", lw=1.2,
-                       label=f"paper, {task} ({paper['successful']}/20)")
+            ax.axhline(
+                paper["successful"] / 20,
+                color=colours[task],
+                ls=":",
+                lw=1.2,
+                label=f"paper, {task} ({paper['successful']}/20)",
+            )
     ax.set_xlabel("mean camera-to-wheel delay (ms)")
     ax.set_ylabel("success rate (95 % Wilson interval)")
     ax.set_ylim(-0.03, 1.03)

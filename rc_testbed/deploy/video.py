@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import cv2
+import mujoco
 import numpy as np
 
 VIDEO_HEIGHT = 240
@@ -14,7 +15,6 @@ class FrameRecorder:
     """Per-step frame maker for `run_episode(video=...)`: fisheye | chase camera."""
 
     def __init__(self, env, chase_size=(VIDEO_HEIGHT, 320)):
-        import mujoco
 
         self._env = env
         self._renderer = mujoco.Renderer(env.physics.model.ptr, *chase_size)
@@ -35,13 +35,15 @@ class FrameRecorder:
 
 def write_video(path, frames, fps: int = 25) -> str:
     """Write RGB frames to an H.264 MP4; returns the path's name (results stay relocatable)."""
-    import imageio.v2 as imageio
+    import imageio.v2 as imageio  # noqa: PLC0415 - imageio (and its ffmpeg) only when a video is written
 
     path = Path(path)
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("no frames to write")
-    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
+    # Bound before `with`: the writer's __enter__ returns itself, but imageio's stub types it as the base class.
+    writer = imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8)
+    with writer:
         for frame in frames:
             writer.append_data(frame)
     return path.name

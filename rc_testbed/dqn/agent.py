@@ -18,9 +18,12 @@ import torch
 import torch.nn.functional as F
 
 from rc_testbed.atomic import save_torch_atomic
+from rc_testbed.config import from_dict
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
 from rc_testbed.dqn.env import STATE_DIM
 from rc_testbed.dqn.network import QNetwork
+from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
+from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
 
 
 @dataclass(frozen=True)
@@ -74,9 +77,10 @@ class DQNConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "DQNConfig":
+    def from_dict(cls, data: dict) -> DQNConfig:
+        # Lenient on purpose: agents saved by older versions may carry settings since retired.
         known = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in known})
+        return from_dict(cls, {k: v for k, v in data.items() if k in known})
 
 
 def epsilon_at(frame: int, config: DQNConfig) -> float:
@@ -181,17 +185,17 @@ class DQNAgent:
         return path
 
     @classmethod
-    def load(cls, path) -> "DQNAgent":
+    def load(cls, path) -> DQNAgent:
         """An agent from `save`'s file; CheckpointMismatch (one line) for any other file."""
-        from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
-        from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
 
         payload = read_torch_file(path, "a DQN checkpoint")
         keys = {"online", "target", "optimizer", "config", "updates"}
         if not isinstance(payload, dict) or not keys <= set(payload):
             if isinstance(payload, dict) and payload.get("format") == POLICY_FORMAT:
-                raise CheckpointMismatch(f"{path} is a driving-policy checkpoint (from `rc-testbed train`), not a "
-                                         "DQN one: give a checkpoint written by `rc-testbed dqn train`")
+                raise CheckpointMismatch(
+                    f"{path} is a driving-policy checkpoint (from `rc-testbed train`), not a "
+                    "DQN one: give a checkpoint written by `rc-testbed dqn train`"
+                )
             raise CheckpointMismatch(f"{path} is not a DQN checkpoint (from `rc-testbed dqn train`)")
         try:
             agent = cls(DQNConfig.from_dict(payload["config"]))

@@ -63,7 +63,10 @@ class Score:
 
 
 def score_policies(
-    policies: dict, seeds, task_kwargs: dict | None = None, time_limit_s: float = 30.0,
+    policies: dict,
+    seeds,
+    task_kwargs: dict | None = None,
+    time_limit_s: float = 30.0,
     actions: ActionConfig = ActionConfig(),
 ) -> dict[str, Score]:
     """Run every policy on every episode seed; a crash (or immobilized, or the time limit) ends an episode.

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rc_testbed import suite
 from rc_testbed.dqn.actions import ActionConfig, action_to_command
 
 STATE_DIM = 4
@@ -42,7 +43,6 @@ class EpisodeResult:
 
 
 def make_env(random, task_kwargs: dict | None = None):
-    from rc_testbed import suite
 
     return suite.load(DOMAIN, TASK, task_kwargs={**(task_kwargs or {}), "random": random})
 
@@ -54,7 +54,9 @@ class VecArena:
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         # Copy i's episode sequence is seeded by (seed, i): reproducible, distinct per copy.
-        self.envs = [make_env(np.random.SeedSequence([seed, i]).generate_state(1)[0], task_kwargs) for i in range(n_envs)]
+        self.envs = [
+            make_env(np.random.SeedSequence([seed, i]).generate_state(1)[0], task_kwargs) for i in range(n_envs)
+        ]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
         self._returns = np.zeros(n_envs)
@@ -93,7 +95,9 @@ class VecArena:
                 terminals[i] = float(ts.discount == 0.0)
                 task = env.task
                 finished.append(
-                    EpisodeResult(None, float(task.progress_m[0]), int(self._steps[i]), task.status, float(self._returns[i]))
+                    EpisodeResult(
+                        None, float(task.progress_m[0]), int(self._steps[i]), task.status, float(self._returns[i])
+                    )
                 )
                 self._returns[i], self._steps[i] = 0.0, 0
                 states[i] = state_vector(env.reset().observation, self.max_range_m)

@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
+from rc_testbed.dqn.agent import DQNAgent
+from rc_testbed.dqn.baselines import RandomPolicy, rule_action
 from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
+from rc_testbed.suite.arena import OVERHEAD_CAMERA
 
 
 def load_policy(spec: str):
     """A policy from a checkpoint path, or the baselines 'rule' / 'random'. Returns (state) -> action."""
-    from rc_testbed.dqn.baselines import RandomPolicy, rule_action
 
     if spec == "rule":
         return rule_action
     if spec == "random":
         return RandomPolicy()
-    from rc_testbed.dqn.agent import DQNAgent
 
     return AgentPolicy(DQNAgent.load(spec))
 
@@ -32,18 +34,23 @@ class AgentPolicy:
         return self.agent.greedy(state)
 
 
-def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None, camera: str = "overhead",
-         size: int = 320, time_limit_s: float = 30.0, fps: int = 25) -> list[EpisodeResult]:
+def play(
+    policy,
+    episodes: int = 3,
+    seed: int = 20_000,
+    video: str | None = None,
+    camera: str = "overhead",
+    size: int = 320,
+    time_limit_s: float = 30.0,
+    fps: int = 25,
+) -> list[EpisodeResult]:
     """Run `episodes` greedy episodes from seeds seed, seed+1, ...; write an mp4 when `video` is given."""
     task_kwargs = {**getattr(policy, "task_kwargs", {}), "time_limit_s": time_limit_s}
     env = make_env(0, task_kwargs)
     physics = env.physics
     renderer = writer = None
     if video:
-        import imageio.v2 as imageio
-        import mujoco
-
-        from rc_testbed.suite.arena import OVERHEAD_CAMERA
+        import imageio.v2 as imageio  # noqa: PLC0415 - imageio (and its ffmpeg) only when a video is written
 
         renderer = mujoco.Renderer(physics.model.ptr, size, size)
         camera_name = OVERHEAD_CAMERA if camera == "overhead" else physics.fleet.handles[0].chase_camera
@@ -52,6 +59,7 @@ def play(policy, episodes: int = 3, seed: int = 20_000, video: str | None = None
         writer = imageio.get_writer(video, fps=fps, macro_block_size=1)
 
     def record(env) -> None:
+        assert renderer is not None and writer is not None  # recording runs only when a video is written
         renderer.update_scene(physics.data.ptr, camera=camera_name, scene_option=option)
         writer.append_data(renderer.render())
 

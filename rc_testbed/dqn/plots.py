@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
+
 
 def _read(path: Path) -> dict[str, list]:
     with open(path, newline="") as handle:
@@ -13,7 +15,6 @@ def _read(path: Path) -> dict[str, list]:
 
 
 def _moving_average(values, window: int):
-    import numpy as np
 
     values = np.asarray(values, dtype=float)
     if len(values) < window:
@@ -24,10 +25,10 @@ def _moving_average(values, window: int):
 
 def plot_run(run_dir) -> list[Path]:
     """Write loss.png, distance.png and eval.png next to the CSVs; returns their paths."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - matplotlib only for the plots
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib only for the plots
 
     run = Path(run_dir)
     written = []
@@ -42,7 +43,13 @@ def plot_run(run_dir) -> list[Path]:
         if data.get(x_key):
             x = [float(v) for v in data[x_key]]
             y = [float(v) for v in data[y_key]]
-            ax.plot(x, y, lw=0.8, alpha=0.5 if source == "episodes.csv" else 1.0, marker="o" if source == "eval.csv" else None)
+            ax.plot(
+                x,
+                y,
+                lw=0.8,
+                alpha=0.5 if source == "episodes.csv" else 1.0,
+                marker="o" if source == "eval.csv" else None,
+            )
             if source == "episodes.csv" and len(y) >= 20:
                 smooth = _moving_average(y, 20)
                 ax.plot(x[19:], smooth, lw=1.5, label="moving average (20)")

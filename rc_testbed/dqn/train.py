@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from rc_testbed.atomic import write_json_atomic
+from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at
 from rc_testbed.dqn.baselines import Score
 from rc_testbed.dqn.env import STATE_DIM, VecArena, make_env, run_episode
@@ -50,9 +51,10 @@ def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
     if own_env:
         env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
     try:
-        score = Score("greedy", [
-            run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)
-        ])
+        score = Score(
+            "greedy",
+            [run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)],
+        )
     finally:
         if own_env:
             env.close()
@@ -65,12 +67,12 @@ def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
 
 def train(config: DQNConfig, out_dir, log=print) -> dict:
     """Train for `config.frames` frames; returns a summary (also written as summary.json)."""
-    import torch
 
     # Tiny MLPs gain nothing from intra-op threads, and these machines' cores are shared.
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)  # what a killed run left half-written
     write_json_atomic(out / "config.json", config.to_dict())
     rng = np.random.default_rng(config.seed)
     agent = DQNAgent(config)
@@ -102,7 +104,9 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
             for result in finished:
                 episodes += 1
                 best = max(best, result.distance_m)
-                episode_log.row(episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}")
+                episode_log.row(
+                    episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}"
+                )
             if frame >= config.observe_frames:
                 update_debt += envs.n_envs / config.frames_per_update
                 while update_debt >= 1:
@@ -114,10 +118,17 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
             if frame >= next_eval:
                 next_eval += config.eval_every
                 score = evaluate_greedy(agent, config, eval_env)
-                eval_log.row(frame, f"{score['median_distance_m']:.3f}", f"{score['mean_distance_m']:.3f}", f"{score['crash_fraction']:.3f}")
+                eval_log.row(
+                    frame,
+                    f"{score['median_distance_m']:.3f}",
+                    f"{score['mean_distance_m']:.3f}",
+                    f"{score['crash_fraction']:.3f}",
+                )
                 rate = frame / (time.perf_counter() - start)
-                log(f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
-                    f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s")
+                log(
+                    f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
+                    f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s"
+                )
             if frame >= next_ckpt:
                 next_ckpt += config.checkpoint_every
                 agent.save(out / f"ckpt_{frame:06d}.pt", frame)
@@ -146,7 +157,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     }
     write_json_atomic(out / "summary.json", summary)
     try:
-        from rc_testbed.dqn.plots import plot_run
+        from rc_testbed.dqn.plots import plot_run  # noqa: PLC0415 - matplotlib only for the plots
 
         plot_run(out)
     except Exception as error:  # plots are a convenience; the CSVs are the record

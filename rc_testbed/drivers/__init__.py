@@ -15,7 +15,21 @@ from rc_testbed.drivers.recovery import OscillatingRecovery, RecoveryConfig, rec
 from rc_testbed.drivers.speed_profile import SpeedProfileConfig, target_speed
 
 __all__ = [
-    "MODES", "Driver", "DriverOutput", "LaneKeeper", "LaneKeeperConfig", "Leader", "Stationary",
-    "OvertakeConfig", "OvertakeDriver", "OscillatingRecovery", "RecoveryConfig", "recovery_gate",
-    "DART", "DaggerMix", "dagger_labels", "SpeedProfileConfig", "target_speed",
+    "MODES",
+    "Driver",
+    "DriverOutput",
+    "LaneKeeper",
+    "LaneKeeperConfig",
+    "Leader",
+    "Stationary",
+    "OvertakeConfig",
+    "OvertakeDriver",
+    "OscillatingRecovery",
+    "RecoveryConfig",
+    "recovery_gate",
+    "DART",
+    "DaggerMix",
+    "dagger_labels",
+    "SpeedProfileConfig",
+    "target_speed",
 ]

@@ -8,8 +8,9 @@ tick (25 Hz). Drivers are seeded only through the `rng` given to `reset`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 

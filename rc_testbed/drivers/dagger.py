@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -13,8 +13,13 @@ from rc_testbed.world.fleet import CarState
 LearnerAct = Callable[[CarState, Sequence[CarState], float], tuple[float, float]]
 
 
-def dagger_labels(expert: Driver, ego_states: Sequence[CarState], others_states: Sequence[Sequence[CarState]],
-                  times_s: Sequence[float], seed: int = 0) -> np.ndarray:
+def dagger_labels(
+    expert: Driver,
+    ego_states: Sequence[CarState],
+    others_states: Sequence[Sequence[CarState]],
+    times_s: Sequence[float],
+    seed: int = 0,
+) -> np.ndarray:
     """The expert's labels (N, 2) = (steering, throttle) for a trajectory a learner drove.
 
     The expert is reset with `seed` and fed the states in order, so a stateful

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -15,8 +15,9 @@ class DART:
 
     mode = "dart"
 
-    def __init__(self, expert: Driver, noise_std_steering: float = 0.1, noise_std_throttle: float = 0.05,
-                 keep_mode: bool = False):
+    def __init__(
+        self, expert: Driver, noise_std_steering: float = 0.1, noise_std_throttle: float = 0.05, keep_mode: bool = False
+    ):
         if noise_std_steering < 0 or noise_std_throttle < 0:
             raise ValueError("noise standard deviations must be >= 0")
         self.expert = expert
@@ -34,6 +35,12 @@ class DART:
     def act(self, ego: CarState, others: Sequence[CarState] = (), time_s: float = 0.0) -> DriverOutput:
         out = self.expert.act(ego, others, time_s)
         noise = self._rng.normal(0.0, 1.0, 2) * self.noise_std
-        return DriverOutput(clip_unit(out.label_steering + noise[0]), clip_unit(out.label_throttle + noise[1]),
-                            out.label_steering, out.label_throttle, out.gate if self.keep_mode else True,
-                            out.mode if self.keep_mode else self.mode, out.phase)
+        return DriverOutput(
+            clip_unit(out.label_steering + noise[0]),
+            clip_unit(out.label_throttle + noise[1]),
+            out.label_steering,
+            out.label_throttle,
+            out.gate if self.keep_mode else True,
+            out.mode if self.keep_mode else self.mode,
+            out.phase,
+        )

@@ -7,8 +7,8 @@ it can label any state a learner visits (DAgger) or a noisy rollout reaches
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Callable, Sequence, Union
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from rc_testbed.world.fleet import CarState
 from rc_testbed.world.track import TrackConfig, centerline, lane_center_offset, project
 
 # A reference path: a constant lateral offset (m) or a function of arc length (m) -> offset (m).
-Reference = Union[float, Callable[[float], float]]
+Reference = float | Callable[[float], float]
 
 _DRIVE = DriveTrainConfig()
 
@@ -92,8 +92,11 @@ class LaneKeeper:
         ref = self.lane_offset_m if reference is None else reference
         ax, ay = pp.rear_axle(ego.x_m, ego.y_m, ego.yaw_rad, c.rear_axle_offset_m)
         s_axle, _ = project(self.track, ax, ay)
-        lookahead = float(pp.lookahead_distance(ego.speed_mps, c.lookahead_base_m, c.lookahead_gain_s,
-                                                c.lookahead_min_m, c.lookahead_max_m))
+        lookahead = float(
+            pp.lookahead_distance(
+                ego.speed_mps, c.lookahead_base_m, c.lookahead_gain_s, c.lookahead_min_m, c.lookahead_max_m
+            )
+        )
         s_goal = float(s_axle) + lookahead
         d_goal = float(ref(s_goal)) if callable(ref) else float(ref)
         gx, gy, _, _ = centerline(self.track, s_goal, d_goal)
@@ -102,8 +105,9 @@ class LaneKeeper:
         kappa = np.clip(pp.pursuit_curvature(lx, ly), -kappa_max, kappa_max)
         return float(pp.curvature_to_steering(kappa, c.wheelbase_m, c.max_steer_rad))
 
-    def target_speed(self, ego: CarState, profile_offset_m: float | None = None,
-                     cruise_speed_mps: float | None = None) -> float:
+    def target_speed(
+        self, ego: CarState, profile_offset_m: float | None = None, cruise_speed_mps: float | None = None
+    ) -> float:
         """Profile speed (m/s) a preview time ahead, on the path at `profile_offset_m`."""
         c = self.config
         d = self.lane_offset_m if profile_offset_m is None else profile_offset_m

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
-from typing import Sequence
 
 import numpy as np
 
@@ -21,12 +21,17 @@ class Leader(LaneKeeper):
     Gate is True: its lane keeping is a valid demonstration.
     """
 
-    def __init__(self, track: TrackConfig, lane: int, speed_fraction: float = 0.6,
-                 reference_speed_mps: float = 6.0, config: LaneKeeperConfig = LaneKeeperConfig()):
+    def __init__(
+        self,
+        track: TrackConfig,
+        lane: int,
+        speed_fraction: float = 0.6,
+        reference_speed_mps: float = 6.0,
+        config: LaneKeeperConfig = LaneKeeperConfig(),
+    ):
         if not 0 < speed_fraction <= 1.0:
             raise ValueError(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
-        super().__init__(track, lane, replace(config, cruise_speed_mps=reference_speed_mps,
-                                              speed_scale=speed_fraction))
+        super().__init__(track, lane, replace(config, cruise_speed_mps=reference_speed_mps, speed_scale=speed_fraction))
         self.speed_fraction = speed_fraction
 
 

@@ -19,13 +19,13 @@ path, assuming that car keeps its speed. Gate is always True.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from rc_testbed.drivers.base import DriverOutput, clean_output
-from rc_testbed.drivers.lane_keeper import LaneKeeper, LaneKeeperConfig
+from rc_testbed.drivers.lane_keeper import LaneKeeper, LaneKeeperConfig, Reference
 from rc_testbed.drivers.reference import LaneChange, change_length_m
 from rc_testbed.world.fleet import CAR_HALF_LENGTH_M, CAR_HALF_WIDTH_M, CarState
 from rc_testbed.world.track import LANE_INNER, LANE_OUTER, TrackConfig, gap_ahead, lane_center_offset
@@ -117,8 +117,9 @@ class OvertakeDriver:
                 best, best_gap = other, gap
         return best, best_gap
 
-    def _lane_clear(self, ego: CarState, others: Sequence[CarState], lane_offset_m: float,
-                    exclude: int | None = None) -> bool:
+    def _lane_clear(
+        self, ego: CarState, others: Sequence[CarState], lane_offset_m: float, exclude: int | None = None
+    ) -> bool:
         """No car overlaps that lane from `rear_clear_m` behind me to `detect_range_m` ahead."""
         for other in others:
             if other.index == exclude or not overlaps_lane(self.track, other, lane_offset_m):
@@ -143,8 +144,9 @@ class OvertakeDriver:
     # -- the phase machine -----------------------------------------------------------------
 
     def _start_change(self, ego: CarState, from_m: float, to_m: float) -> None:
-        length = change_length_m(max(ego.speed_mps, 1.0), self.config.change_duration_s,
-                                 self.config.min_change_length_m)
+        length = change_length_m(
+            max(ego.speed_mps, 1.0), self.config.change_duration_s, self.config.min_change_length_m
+        )
         self._change = LaneChange(ego.s_m, length, from_m, to_m)
 
     def _passed_car(self, others: Sequence[CarState]) -> CarState | None:
@@ -172,6 +174,7 @@ class OvertakeDriver:
             self.phase, self._passing = "change_lane", blocker.index
             self._start_change(ego, self.own_m, self.free_m)
         elif self.phase == "change_lane":
+            assert self._change is not None  # set by _start_change on entering the phase
             if self._change.progress(self.track, ego.s_m) >= 1.0:
                 self.phase = "pass"
         elif self.phase == "pass":
@@ -185,18 +188,21 @@ class OvertakeDriver:
                 self.phase = "merge_back"
                 self._start_change(ego, self.free_m, self.own_m)
         elif self.phase == "merge_back":
+            assert self._change is not None  # set by _start_change on entering the phase
             if self._change.progress(self.track, ego.s_m) >= 1.0:
                 self.phase, self._change, self._passing = "cruise", None, None
 
     def act(self, ego: CarState, others: Sequence[CarState] = (), time_s: float = 0.0) -> DriverOutput:
         self._update_phase(ego, others)
         c, keeper = self.config, self.keeper
+        reference: Reference
         if self.phase in ("cruise", "approach", "follow"):
             reference, v = self.own_m, keeper.target_speed(ego)
             blocker, gap = self._blocker  # found by _update_phase for this same state
             if self.phase == "approach":
                 v = min(v, self._approach_speed(blocker))
             if self.phase == "follow":
+                assert blocker is not None  # follow means _update_phase found a car ahead
                 desired = c.follow_gap_m + c.follow_headway_s * max(blocker.speed_mps, 0.0)
                 v = min(v, max(blocker.speed_mps + c.follow_gain_1ps * (gap - desired), 0.0))
         else:
@@ -204,6 +210,7 @@ class OvertakeDriver:
                 reference = profile_d = self.free_m
             else:
                 change = self._change
+                assert change is not None  # set by _start_change on entering change_lane or merge_back
                 reference = lambda s: float(change.offset(self.track, s))  # noqa: E731
                 # CCW corners all turn left: the larger offset is the tighter path.
                 profile_d = max(change.from_m, change.to_m)

@@ -22,8 +22,8 @@ Labels are always the lane keeper's clean command for the current state.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -134,6 +134,7 @@ class OscillatingRecovery:
         steering = label_steering
         if self.phase == "swerve_out":
             path, track = self._path, self.expert.track
+            assert path is not None  # set by _start_swerve on entering swerve_out
             steering = clip_unit(self.expert.steering(ego, lambda s: float(path.offset(track, s))))
         gate = recovery_gate(self.phase, offset, self._previous_offset_m, self.config.min_gate_offset_m)
         self._previous_offset_m = offset

@@ -173,7 +173,7 @@ def atlas_directions(viewports: list[Viewport], width_px: int, height_px: int) -
         k = f.px_per_tan
         a = f.a0 + (np.arange(f.width_px) + 0.5) / k
         b = f.b0 + (np.arange(f.height_px) + 0.5) / k
-        rays = (np.asarray(f.forward) + a[None, :, None] * f.right + b[:, None, None] * np.asarray(f.up))
+        rays = np.asarray(f.forward) + a[None, :, None] * f.right + b[:, None, None] * np.asarray(f.up)
         rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
-        dirs[vp.y:vp.y + f.height_px, vp.x:vp.x + f.width_px] = rays
+        dirs[vp.y : vp.y + f.height_px, vp.x : vp.x + f.width_px] = rays
     return dirs

@@ -55,7 +55,8 @@ def spheres_visible(normals: np.ndarray, offsets: np.ndarray, centres: np.ndarra
     f, k, _ = normals.shape
     dist = normals.reshape(f * k, 3) @ np.asarray(centres, float).T + offsets.reshape(f * k, 1)  # (F*6, G)
     outside = dist.reshape(f, k, -1) > np.asarray(radii, float)
-    return ~outside.any(axis=1)
+    visible: np.ndarray = ~outside.any(axis=1)
+    return visible
 
 
 def frustum_corners(forward: np.ndarray, up: np.ndarray, extents: np.ndarray, near: float, far: float) -> np.ndarray:
@@ -79,5 +80,5 @@ def planes_visible(corners: np.ndarray, points: np.ndarray, normals: np.ndarray)
     points, normals = np.asarray(points, float), np.asarray(normals, float)
     f = corners.shape[0]
     side = (corners.reshape(f * 8, 3) @ normals.T - np.sum(points * normals, axis=1)).reshape(f, 8, -1)
-    return ~((side > 0).all(axis=1) | (side < 0).all(axis=1))
-
+    visible: np.ndarray = ~((side > 0).all(axis=1) | (side < 0).all(axis=1))
+    return visible

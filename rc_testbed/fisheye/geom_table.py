@@ -40,7 +40,8 @@ GEOM_DTYPE = np.dtype(
 
 
 def _address(array: np.ndarray) -> int:
-    return array.__array_interface__["data"][0]
+    address: int = array.__array_interface__["data"][0]
+    return address
 
 
 def geom_table(scene: mujoco.MjvScene) -> np.ndarray | None:

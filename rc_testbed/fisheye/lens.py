@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -119,7 +120,7 @@ class FisheyeLens:
         r = np.hypot(uv[..., 0] - self.cx, uv[..., 1] - self.cy)
         return r <= self.radius_px
 
-    def intrinsics(self) -> dict:
+    def intrinsics(self) -> dict[str, Any]:
         """The numbers to publish beside every image stream (JSON-ready)."""
         return {
             "model": self.model,

@@ -16,6 +16,7 @@ table instead of on every face (rc_testbed.fisheye.sky).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import mujoco
@@ -25,7 +26,6 @@ from rc_testbed import gl
 from rc_testbed.fisheye import cube, culling, sky
 from rc_testbed.fisheye.geom_table import geom_table
 from rc_testbed.fisheye.lens import FisheyeLens
-
 
 # Plain ints: numpy compares against pybind11 enums ~100x slower.
 _NO_GEOM = int(mujoco.mjtGeom.mjGEOM_NONE)
@@ -89,8 +89,8 @@ class FisheyeRenderer:
     ) -> None:
         if sky not in SKY_MODES:
             raise ValueError(f"sky must be one of {SKY_MODES}, got {sky!r}")
-        self._gl_context = None
-        self._mjr_context = None
+        self._gl_context: gl.OpenGLContext | None = None
+        self._mjr_context: mujoco.MjrContext | None = None
         self.model = model
         self.mounts = [mounts] if isinstance(mounts, str) else list(mounts)
         self._cam_ids = resolve_mounts(model, self.mounts)
@@ -116,7 +116,7 @@ class FisheyeRenderer:
         self._face_axes = np.array([[vp.face.forward, vp.face.up] for vp in self._viewports])
         self._face_mounts = np.array([vp.mount for vp in self._viewports])
         self.cull = bool(cull)
-        self._frusta_key = None
+        self._frusta_key: tuple[float, float] | None = None
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
@@ -128,8 +128,8 @@ class FisheyeRenderer:
 
         self._gl_context = gl.create_context(self._atlas_w, self._atlas_h)
         self._mjr_context = self._make_mjr_context(model)
-        self._sky_lut = None
-        self.sky_calibration_error = None  # levels between orientations' sky tables, when calibrated
+        self._sky_lut: np.ndarray | None = None
+        self.sky_calibration_error: float | None = None  # levels between orientations' sky tables, when calibrated
         self.sky_mode = self._choose_sky(sky)
 
     def _make_mjr_context(self, model: mujoco.MjModel) -> mujoco.MjrContext:
@@ -162,7 +162,7 @@ class FisheyeRenderer:
         """(height, width) px of the offscreen atlas holding every face."""
         return self._atlas_h, self._atlas_w
 
-    def intrinsics(self) -> dict:
+    def intrinsics(self) -> dict[str, Any]:
         return self.lens.intrinsics()
 
     def render_atlas(self, data: mujoco.MjData) -> np.ndarray:
@@ -173,14 +173,16 @@ class FisheyeRenderer:
         self._check_open()
         rot = data.cam_xmat[self._cam_ids].reshape(-1, 3, 3)  # (M, 3, 3), columns = camera axes
         pos = data.cam_xpos[self._cam_ids]
-        mujoco.mjv_updateScene(self.model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL,
-                               self._scene)
+        mujoco.mjv_updateScene(
+            self.model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
         self._draw_atlas(rot, pos, sky_in_faces=self._sky_lut is None)
         return self._atlas
 
     def _check_open(self) -> None:
         if self._mjr_context is None:
             raise RuntimeError("FisheyeRenderer.render() called after close(); create a new renderer")
+        assert self._gl_context is not None  # freed only after the MjrContext
         self._gl_context.make_current()
 
     def _near_far(self) -> tuple[float, float]:
@@ -228,8 +230,9 @@ class FisheyeRenderer:
         ):
             return "mujoco"
         self._check_open()
-        mujoco.mjv_updateScene(model, mujoco.MjData(model), self._option, None, self._camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, scene)
+        mujoco.mjv_updateScene(
+            model, mujoco.MjData(model), self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
         scene.ngeom = 0  # nothing but the skybox, which mjr_render draws from the model
         covered = np.linalg.norm(self._atlas_rays_t, axis=0) > 0  # atlas pixels some face draws
         samples = [self._sky_samples(sky.level_mount(yaw, pitch), covered) for yaw, pitch in sky.CALIBRATION_MOUNTS]
@@ -253,12 +256,23 @@ class FisheyeRenderer:
 
     def _paint_sky(self, rot: np.ndarray) -> None:
         """Paint the table sky into the atlas pixels no face drew on, for mounts at `rot` (M, 3, 3)."""
-        empty = cv2.compare(self._depth, 1.0, cv2.CMP_GE)  # 255 where the depth buffer kept its clear value
+        # 255 where the depth buffer kept its clear value. OpenCV takes a scalar src2; its stubs list arrays only.
+        empty = cv2.compare(self._depth, 1.0, cv2.CMP_GE)  # type: ignore[call-overload]
         up_in_mounts = rot[:, 2, :].astype(np.float32)  # row 2 of R: world z in mount coordinates
         z = (up_in_mounts @ self._atlas_rays_t).reshape(self._atlas_h, self._atlas_w)  # world z of each ray
+        assert self._sky_lut is not None  # painted only in sky mode "table", which set it
         cv2.copyTo(sky.sky_image(self._sky_lut, z), empty, self._atlas)
 
-    def _render_faces(self, scene, pos, forward, up, near, far, face_types) -> None:
+    def _render_faces(
+        self,
+        scene: mujoco.MjvScene,
+        pos: np.ndarray,
+        forward: np.ndarray,
+        up: np.ndarray,
+        near: float,
+        far: float,
+        face_types: np.ndarray | None,
+    ) -> None:
         """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
         gl_cams = (scene.camera[0], scene.camera[1])
         for v, (vp, rect) in enumerate(zip(self._viewports, self._rects)):
@@ -279,7 +293,7 @@ class FisheyeRenderer:
                 self._set_geom_types(face_types[v])
             mujoco.mjr_render(rect, scene, self._mjr_context)
 
-    def _face_frusta(self, near: float, far: float):
+    def _face_frusta(self, near: float, far: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Frustum planes and corners of one mount's faces, in the mount frame (cached)."""
         if self._frusta_key != (near, far):
             faces = [vp.face for vp in self._viewports if vp.mount == 0]
@@ -292,7 +306,9 @@ class FisheyeRenderer:
             self._frusta_key = (near, far)
         return self._frusta
 
-    def _face_geom_types(self, rot, pos, near: float, far: float) -> tuple[np.ndarray, np.ndarray] | None:
+    def _face_geom_types(
+        self, rot: np.ndarray, pos: np.ndarray, near: float, far: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """(the scene's geom types (ngeom,), the types to draw each viewport with (V, ngeom)).
 
         mjGEOM_NONE where a face cannot show a geom, else the geom's own type; None when not culling.
@@ -309,7 +325,12 @@ class FisheyeRenderer:
             return None
         t = self._geom_table[: scene.ngeom]
         types, objtypes, objids, centres, mats, rbounds = (
-            t["type"], t["objtype"], t["objid"], t["pos"], t["mat"], t["modelrbound"]
+            t["type"],
+            t["objtype"],
+            t["objid"],
+            t["pos"],
+            t["mat"],
+            t["modelrbound"],
         )
         # Only the model's own geoms are culled (bounded by modelrbound about pos, or
         # a plane); decorations, sites and the rest are always drawn.
@@ -327,12 +348,17 @@ class FisheyeRenderer:
         for m in range(len(self._cam_ids)):
             rows = slice(m * n_faces, (m + 1) * n_faces)  # viewports are laid out mount by mount
             # World -> mount frame: rot's columns are the mount's axes.
-            seen[rows, sphere_idx] = culling.spheres_visible(normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii)
-            seen[rows, plane_idx] = culling.planes_visible(corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m])
+            seen[rows, sphere_idx] = culling.spheres_visible(
+                normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii
+            )
+            seen[rows, plane_idx] = culling.planes_visible(
+                corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m]
+            )
         return types.copy(), np.where(seen, types, _NO_GEOM).astype(np.int32)
 
     def _set_geom_types(self, types: np.ndarray) -> None:
         """Write `types` (ngeom,) into the scene's geoms (mjr_render draws nothing for mjGEOM_NONE)."""
+        assert self._geom_table is not None  # only culling writes types, and it needs the table
         self._geom_table["type"][: len(types)] = types
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
@@ -353,10 +379,10 @@ class FisheyeRenderer:
             self._gl_context.free()
             self._gl_context = None
 
-    def __enter__(self) -> "FisheyeRenderer":
+    def __enter__(self) -> FisheyeRenderer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:

@@ -8,6 +8,8 @@ that need a dataset without a disk, e.g. one whose ungated labels are poisoned.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from rc_testbed.data.view import FULL_FRAME
@@ -17,8 +19,15 @@ from rc_testbed.data.windows import segment_starts, valid_window_ends, window_in
 class ArrayDataset:
     crop = FULL_FRAME  # images are whole frames, as given
 
-    def __init__(self, images: np.ndarray, labels: np.ndarray, gate: np.ndarray,
-                 episode_id: np.ndarray, car: np.ndarray | None = None, meta: dict | None = None):
+    def __init__(
+        self,
+        images: np.ndarray,
+        labels: np.ndarray,
+        gate: np.ndarray,
+        episode_id: np.ndarray,
+        car: np.ndarray | None = None,
+        meta: dict | None = None,
+    ):
         n = len(images)
         if images.dtype != np.uint8 or images.ndim != 4 or images.shape[-1] != 3:
             raise ValueError(f"images must be uint8 (N, H, W, 3), got {images.dtype} {images.shape}")
@@ -32,6 +41,8 @@ class ArrayDataset:
         self.segment_start = segment_starts(self.episode_id, self.car)
         self.episodes = sorted(int(e) for e in np.unique(self.episode_id))
         self.meta = dict(meta or {})
+        # No stored attributes: an episode's source (collected or a DAgger round) follows its index.
+        self.episode_attrs: dict[int, dict[str, Any]] = {}
 
     @property
     def num_frames(self) -> int:
@@ -45,11 +56,12 @@ class ArrayDataset:
 
     def stack(self, indices: np.ndarray, n_frames: int, stride: int = 1) -> np.ndarray:
         idx = window_indices(indices, self.segment_start, n_frames, stride)  # (B, n_frames)
-        return self.images[idx]                                              # (B, n_frames, H, W, 3)
+        return self.images[idx]  # (B, n_frames, H, W, 3)
 
 
-def synthetic_arrays(episodes: int = 4, frames: int = 60, image_size: int = 32, seed: int = 0,
-                     gate_every: int = 0) -> ArrayDataset:
+def synthetic_arrays(
+    episodes: int = 4, frames: int = 60, image_size: int = 32, seed: int = 0, gate_every: int = 0
+) -> ArrayDataset:
     """A learnable toy dataset: the steering label sets the horizontal position of a
     bright bar, the throttle label its brightness. Labels vary smoothly in time.
 
@@ -58,11 +70,11 @@ def synthetic_arrays(episodes: int = 4, frames: int = 60, image_size: int = 32, 
     rng = np.random.default_rng(seed)
     n = episodes * frames
     t = np.arange(frames)
-    labels = []
+    per_episode = []
     for _ in range(episodes):
         f1, f2, p1, p2 = rng.uniform(0.03, 0.12), rng.uniform(0.02, 0.08), rng.uniform(0, 6.3), rng.uniform(0, 6.3)
-        labels.append(np.stack([0.8 * np.sin(f1 * t + p1), 0.8 * np.sin(f2 * t + p2)], axis=1))
-    labels = np.concatenate(labels).astype(np.float32)
+        per_episode.append(np.stack([0.8 * np.sin(f1 * t + p1), 0.8 * np.sin(f2 * t + p2)], axis=1))
+    labels = np.concatenate(per_episode).astype(np.float32)
     images = rng.integers(0, 40, size=(n, image_size, image_size, 3), dtype=np.uint8)
     cols = np.arange(image_size)
     for i, (steer, throttle) in enumerate(labels):

@@ -29,6 +29,6 @@ def augment_stack(stack: np.ndarray, rng: np.random.Generator, shift_px: int = 4
         dy, dx = rng.integers(-s, s + 1, size=(2, B))
         out = np.empty_like(stack)
         for b in range(B):
-            out[b] = padded[b, :, s + dy[b]: s + dy[b] + H, s + dx[b]: s + dx[b] + W]
+            out[b] = padded[b, :, s + dy[b] : s + dy[b] + H, s + dx[b] : s + dx[b] + W]
     gain = rng.uniform(*BRIGHTNESS_RANGE, size=(B, 1, 1, 1, 1)).astype(np.float32)
     return np.clip(out.astype(np.float32) * gain, 0.0, 255.0)

@@ -24,7 +24,7 @@ import torch
 import torch.nn as nn
 
 from rc_testbed.policy.config import CONV_LAYERS, PolicyConfig, conv_output_size
-from rc_testbed.policy.layers import normalise_pixels, run_convs
+from rc_testbed.policy.layers import PolicyNetwork, normalise_pixels, run_convs
 
 
 def temporal_kernel(paper_depth: int, n_frames: int) -> int:
@@ -32,7 +32,7 @@ def temporal_kernel(paper_depth: int, n_frames: int) -> int:
     return min(paper_depth, 2 * n_frames - 1)
 
 
-class Cnn3d(nn.Module):
+class Cnn3d(PolicyNetwork):
     def __init__(self, config: PolicyConfig):
         super().__init__()
         assert config.arch == "cnn3d", config.arch
@@ -47,22 +47,22 @@ class Cnn3d(nn.Module):
         self.act = nn.ELU()
         side = conv_output_size(config.input_size)
         self.head = nn.Sequential(
-            nn.Flatten(),                                   # (B, C5*T*h5*w5)
+            nn.Flatten(),  # (B, C5*T*h5*w5)
             nn.Dropout(config.dropout),
             nn.Linear(config.widths[-1] * T * side * side, config.hidden),
             nn.ELU(),
             nn.Dropout(config.dropout),
-            nn.Linear(config.hidden, 2),                    # (B, 2)
+            nn.Linear(config.hidden, 2),  # (B, 2)
         )
 
     def conv_maps(self, pixels: torch.Tensor) -> list[torch.Tensor]:
         """Post-activation maps of every conv layer, each (B, C_i, T, h_i, w_i)."""
         if pixels.shape[1] != self.config.n_frames:
             raise ValueError(f"cnn3d expects {self.config.n_frames} frames, got {pixels.shape[1]}")
-        x = normalise_pixels(pixels).transpose(1, 2)       # (B, 3, T, H, W)
+        x = normalise_pixels(pixels).transpose(1, 2)  # (B, 3, T, H, W)
         return run_convs(self.convs, self.act, x)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         """pixels (B, T, H, W, 3) in [0, 255], oldest first -> (B, 2) in [-1, 1]."""
-        features = self.conv_maps(pixels)[-1]               # (B, C5, T, h5, w5)
+        features = self.conv_maps(pixels)[-1]  # (B, C5, T, h5, w5)
         return torch.tanh(self.head(features))

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from rc_testbed.config import from_dict
 from rc_testbed.data.view import FULL_FRAME, validate_crop
 
 ARCHS = ("cnn2d", "cnn3d", "lrcn")
@@ -98,17 +99,9 @@ class PolicyConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PolicyConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown PolicyConfig fields {sorted(unknown)}")
-        d = dict(d)
-        if "widths" in d:
-            d["widths"] = tuple(d["widths"])
+    def from_dict(cls, d: dict) -> PolicyConfig:
         # Checkpoints written before the crop existed saw the whole frame.
-        d["crop"] = tuple(d.get("crop", FULL_FRAME))
-        return cls(**d)
+        return from_dict(cls, {"crop": FULL_FRAME, **d})
 
 
 def conv_output_size(size: int) -> int:
@@ -124,8 +117,15 @@ def preset(arch: str, name: str = "default") -> PolicyConfig:
         raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
     n_frames = 1 if arch == "cnn2d" else 3  # Table I: 2D-CNN 1 stacked, 3D-CNN and LRCN 3 stacked
     if name == "paper":
-        return PolicyConfig(arch=arch, n_frames=n_frames, input_size=CAMERA_SIZE_PX,
-                            widths=(24, 32, 64, 64, 64), hidden=1152, lstm_hidden=128, dropout=0.2)
+        return PolicyConfig(
+            arch=arch,
+            n_frames=n_frames,
+            input_size=CAMERA_SIZE_PX,
+            widths=(24, 32, 64, 64, 64),
+            hidden=1152,
+            lstm_hidden=128,
+            dropout=0.2,
+        )
     return PolicyConfig(arch=arch, n_frames=n_frames)
 
 
@@ -199,5 +199,5 @@ class TrainConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
-        return cls(**d)
+    def from_dict(cls, d: dict) -> TrainConfig:
+        return from_dict(cls, d)

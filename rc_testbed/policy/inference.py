@@ -15,21 +15,23 @@ once rather than after `span` frames.
 
 from __future__ import annotations
 
+import os
 from collections import deque
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from rc_testbed.data.view import prepare_frame
 from rc_testbed.policy.checkpoint import load_model
 from rc_testbed.policy.config import PolicyConfig
-from rc_testbed.data.view import prepare_frame
+from rc_testbed.policy.layers import PolicyNetwork
 
 
 class DrivingPolicy:
     """A stateless network plus the queue of the last `span` preprocessed frames."""
 
-    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu", num_threads: int | None = 1):
+    def __init__(self, model: PolicyNetwork, device: str | torch.device = "cpu", num_threads: int | None = 1):
         if num_threads:
             torch.set_num_threads(num_threads)
         self.device = torch.device(device)
@@ -38,8 +40,9 @@ class DrivingPolicy:
         self._queue: deque[np.ndarray] = deque(maxlen=self.config.span)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
-                        num_threads: int | None = 1) -> "DrivingPolicy":
+    def from_checkpoint(
+        cls, path: str | Path, device: str | torch.device = "cpu", num_threads: int | None = 1
+    ) -> DrivingPolicy:
         """Load a checkpoint written by `rc_testbed.policy.train` (weights_only=True).
 
         num_threads: torch's (process-wide) CPU thread count, or None to leave it.
@@ -87,3 +90,21 @@ class DrivingPolicy:
         pixels = torch.from_numpy(self.frame_stack())[None].to(self.device)  # (1, T, S, S, 3) uint8
         out = self.model(pixels)[0].float().cpu().numpy()
         return np.clip(out, -1.0, 1.0).astype(np.float32)
+
+
+_LOADED: dict[tuple, DrivingPolicy] = {}  # the network this process loaded last
+
+
+def cached_driving_policy(path: str | Path, device: str = "cpu") -> DrivingPolicy:
+    """`DrivingPolicy.from_checkpoint`, loaded once per process (worker processes reuse it across jobs).
+
+    Keyed by the file's identity (path, modification time, size), so a retrained
+    RUN/best.pt is loaded again. Only the last network is kept: a worker drives one.
+    Its frame queue is per episode: callers `reset()` it.
+    """
+    stat = os.stat(path)
+    key = (os.path.abspath(path), str(device), stat.st_mtime_ns, stat.st_size)
+    if key not in _LOADED:
+        _LOADED.clear()
+        _LOADED[key] = DrivingPolicy.from_checkpoint(path, device=device)
+    return _LOADED[key]

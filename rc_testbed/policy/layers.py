@@ -1,11 +1,26 @@
-"""Pieces shared by the three policy networks: pixel normalisation and the conv stack."""
+"""Pieces shared by the three policy networks: their base class, pixel normalisation and the conv stack."""
 
 from __future__ import annotations
 
 import torch
 import torch.nn as nn
 
-from rc_testbed.policy.config import CONV_LAYERS
+from rc_testbed.policy.config import CONV_LAYERS, PolicyConfig
+
+
+class PolicyNetwork(nn.Module):
+    """What every policy network offers its users (checkpoints, inference, saliency).
+
+    The annotations tell the type checker what `nn.Module.__getattr__` hides: each
+    network sets `config` and `convs` (its conv modules, in order) in `__init__`.
+    """
+
+    config: PolicyConfig
+    convs: nn.ModuleList
+
+    def conv_maps(self, pixels: torch.Tensor) -> list[torch.Tensor]:
+        """Post-activation maps of every conv layer (each network defines its own)."""
+        raise NotImplementedError
 
 
 def normalise_pixels(x: torch.Tensor) -> torch.Tensor:

@@ -30,14 +30,30 @@ class WindowLoader:
     epoch k's batches are the same whether or not a run was resumed before it.
     """
 
-    def __init__(self, ds, ends: np.ndarray, n_frames: int, frame_stride: int, batch_size: int,
-                 shuffle: bool = False, augment: bool = False, shift_px: int = 4, seed: int = 0,
-                 label_lead: int = 0):
+    def __init__(
+        self,
+        ds,
+        ends: np.ndarray,
+        n_frames: int,
+        frame_stride: int,
+        batch_size: int,
+        shuffle: bool = False,
+        augment: bool = False,
+        shift_px: int = 4,
+        seed: int = 0,
+        label_lead: int = 0,
+    ):
         self.ds = ds
         self.ends = np.asarray(ends, dtype=np.int64)
         self.label_lead = label_lead  # labels come from frame end + label_lead (delay-aware targets)
         self.n_frames, self.frame_stride = n_frames, frame_stride
-        self.batch_size, self.shuffle, self.augment, self.shift_px, self.seed = batch_size, shuffle, augment, shift_px, seed
+        self.batch_size, self.shuffle, self.augment, self.shift_px, self.seed = (
+            batch_size,
+            shuffle,
+            augment,
+            shift_px,
+            seed,
+        )
         if len(self.ends) == 0:
             raise ValueError("no training windows: no gated frame has enough history in its segment")
         self._check_gate(self.ends)
@@ -55,7 +71,7 @@ class WindowLoader:
         rng = np.random.default_rng([self.seed, epoch])
         order = rng.permutation(self.ends) if self.shuffle else self.ends
         for start in range(0, len(order), self.batch_size):
-            ends = order[start: start + self.batch_size]
+            ends = order[start : start + self.batch_size]
             self._check_gate(ends)
             stack = self.ds.stack(ends, self.n_frames, self.frame_stride)  # uint8 (B, T, H, W, 3)
             if self.augment:

@@ -15,10 +15,10 @@ import torch
 import torch.nn as nn
 
 from rc_testbed.policy.config import PolicyConfig, conv_output_size
-from rc_testbed.policy.layers import conv_stack_2d, normalise_pixels, run_convs
+from rc_testbed.policy.layers import PolicyNetwork, conv_stack_2d, normalise_pixels, run_convs
 
 
-class Lrcn(nn.Module):
+class Lrcn(PolicyNetwork):
     def __init__(self, config: PolicyConfig):
         super().__init__()
         assert config.arch == "lrcn", config.arch
@@ -27,7 +27,7 @@ class Lrcn(nn.Module):
         self.act = nn.ELU()
         side = conv_output_size(config.input_size)
         self.encode = nn.Sequential(
-            nn.Flatten(),                                   # (B*T, C5*h5*w5)
+            nn.Flatten(),  # (B*T, C5*h5*w5)
             nn.Dropout(config.dropout),
             nn.Linear(config.widths[-1] * side * side, config.hidden),
             nn.ELU(),
@@ -38,12 +38,12 @@ class Lrcn(nn.Module):
 
     def conv_maps(self, pixels: torch.Tensor) -> list[torch.Tensor]:
         """Post-activation maps of the encoder, each (B*T, C_i, h_i, w_i), frames in order."""
-        x = normalise_pixels(pixels)                        # (B, T, 3, H, W)
+        x = normalise_pixels(pixels)  # (B, T, 3, H, W)
         return run_convs(self.convs, self.act, x.flatten(0, 1))  # on (B*T, 3, H, W)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         """pixels (B, T, H, W, 3) in [0, 255], oldest first -> (B, 2) in [-1, 1]."""
         B, T = pixels.shape[:2]
         features = self.encode(self.conv_maps(pixels)[-1])  # (B*T, hidden)
-        seq, _ = self.lstm(features.view(B, T, -1))         # (B, T, lstm_hidden)
+        seq, _ = self.lstm(features.view(B, T, -1))  # (B, T, lstm_hidden)
         return torch.tanh(self.out(self.drop(seq[:, -1])))  # (B, 2)

@@ -40,6 +40,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from rc_testbed.data import open_dataset
+from rc_testbed.data.view import prepare_frame
+from rc_testbed.policy.checkpoint import load_model
+from rc_testbed.policy.layers import PolicyNetwork
+
 PURPLE_RGB = (170, 40, 255)  # the paper's Fig. 5 shows salient pixels in purple
 
 
@@ -67,7 +72,7 @@ def _upscale(mask: torch.Tensor, conv: torch.nn.Module, target: tuple[int, ...])
 
 
 @torch.no_grad()
-def visual_backprop(model: torch.nn.Module, inputs) -> torch.Tensor:
+def visual_backprop(model: PolicyNetwork, inputs) -> torch.Tensor:
     """Saliency masks for a batch of frame stacks.
 
     inputs: pixels (B, T, H, W, 3) in [0, 255] (uint8 or float; tensor or array).
@@ -80,7 +85,7 @@ def visual_backprop(model: torch.nn.Module, inputs) -> torch.Tensor:
     was_training = model.training
     model.eval()
     try:
-        maps = model.conv_maps(pixels)                          # each (N, C_i, *spatial_i)
+        maps = model.conv_maps(pixels)  # each (N, C_i, *spatial_i)
     finally:
         model.train(was_training)
     avgs = [_unit(m.float().mean(1, keepdim=True)) for m in maps]  # each (N, 1, *spatial_i) in [0, 1]
@@ -91,13 +96,13 @@ def visual_backprop(model: torch.nn.Module, inputs) -> torch.Tensor:
         mask = _upscale(mask, model.convs[i], target)
         if i > 0:
             mask = mask * avgs[i - 1]
-    return _unit(mask).reshape(B, -1, H, W).float().cpu()      # (B, T_m, H, W)
+    return _unit(mask).reshape(B, -1, H, W).float().cpu()  # (B, T_m, H, W)
 
 
 def overlay(frame: np.ndarray, mask: np.ndarray, color=PURPLE_RGB, alpha: float = 0.75) -> np.ndarray:
     """Tint `frame` (uint8 (H, W, 3) RGB) by `mask` ((h, w) in [0, 1], resized to the frame)."""
     h, w = frame.shape[:2]
-    m = np.asarray(mask, dtype=np.float32)
+    m: np.ndarray = np.asarray(mask, dtype=np.float32)
     if m.shape != (h, w):
         m = cv2.resize(m, (w, h), interpolation=cv2.INTER_LINEAR)
     a = (alpha * np.clip(m, 0.0, 1.0))[..., None]
@@ -116,38 +121,36 @@ def _write_png(path: Path, rgb: np.ndarray) -> None:
         raise OSError(f"could not write {path}")
 
 
-def render_saliency(checkpoints: list, data_dir, out_dir, frames: int = 6, seed: int = 0,
-                    device: str = "cpu") -> dict:
+def render_saliency(checkpoints: list, data_dir, out_dir, frames: int = 6, seed: int = 0, device: str = "cpu") -> dict:
     """Overlay each policy's VisualBackProp mask on the same dataset frames.
 
     Writes out_dir/<label>_frame<index>.png per policy and frame, and out_dir/grid.png
     (rows: frames; columns: the camera frame, then each policy). Returns
     {"frames": [...], "files": [...], "grid": path}.
     """
-    from rc_testbed.data import open_dataset
-    from rc_testbed.policy.checkpoint import load_model
-    from rc_testbed.data.view import prepare_frame
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     models = [load_model(p, device=device)[0] for p in checkpoints]
     labels = [m.config.arch for m in models]
-    labels = [f"{l}-{i}" if labels.count(l) > 1 else l for i, l in enumerate(labels)]
-    ds = open_dataset(data_dir)                                 # native camera size
+    labels = [f"{name}-{i}" if labels.count(name) > 1 else name for i, name in enumerate(labels)]
+    ds = open_dataset(data_dir)  # native camera size
     span = max(m.config.span for m in models)
     ends = ds.windows(span, 1, gated_only=True)
     if len(ends) == 0:
         raise ValueError(f"{data_dir}: no gated frame has {span} frames of history")
     pick = np.sort(np.random.default_rng(seed).choice(ends, size=min(frames, len(ends)), replace=False))
+    images = ds.images
+    assert images is not None  # open_dataset loads the images unless told not to
     files, rows = [], []
     for idx in pick:
-        frame = ds.images[idx]
+        frame = images[idx]
         row = [_label(frame, f"frame {int(idx)}")]
         for model, label in zip(models, labels):
             c = model.config
-            stack = ds.stack(np.array([idx]), c.n_frames, c.frame_stride)[0]       # (T, H, W, 3)
+            stack = ds.stack(np.array([idx]), c.n_frames, c.frame_stride)[0]  # (T, H, W, 3)
             small = np.stack([prepare_frame(f, c.input_size, c.crop) for f in stack])[None]  # (1, T, S, S, 3)
-            mask = visual_backprop(model, small)[0, -1].numpy()                     # newest frame
+            mask = visual_backprop(model, small)[0, -1].numpy()  # newest frame
             # The mask covers what the network saw: the crop, shown at the frame's size.
             image = overlay(prepare_frame(frame, frame.shape[0], c.crop), mask)
             path = out / f"{label}_frame{int(idx)}.png"

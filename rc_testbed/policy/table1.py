@@ -18,8 +18,17 @@ PAPER_TABLE1 = {"cnn2d": (93, 66), "cnn3d": (98, 92), "lrcn": (89, 38)}
 NAMES = {"cnn2d": "2D-CNN, 1 stacked", "cnn3d": "3D-CNN, {n} stacked", "lrcn": "LRCN, {n} stacked"}
 
 
-def run_table1(data, out_dir, epochs: int = 10, preset_name: str = "default", device: str = "auto",
-               seed: int = 0, archs=ARCHS, verbose: bool = True, **train_kwargs) -> dict:
+def run_table1(
+    data,
+    out_dir,
+    epochs: int = 10,
+    preset_name: str = "default",
+    device: str = "auto",
+    seed: int = 0,
+    archs=ARCHS,
+    verbose: bool = True,
+    **train_kwargs,
+) -> dict:
     """Train each architecture into out_dir/<arch>/; write table1.md and table1.json; return the rows.
 
     train_kwargs: further TrainConfig fields (batch_size, lr, ...), the same for all.
@@ -37,12 +46,27 @@ def run_table1(data, out_dir, epochs: int = 10, preset_name: str = "default", de
         config = TrainConfig(policy=pcfg, epochs=epochs, seed=seed, min_history_frames=span, **train_kwargs)
         m = train(config, datasets[view], out / arch, device=device, verbose=verbose)
         paper = PAPER_TABLE1[arch]
-        rows.append({"arch": arch, "name": NAMES[arch].format(n=pcfg.n_frames), "input_px": pcfg.input_size,
-                     "r2_steering": m["r2_steering"], "r2_throttle": m["r2_throttle"],
-                     "paper_r2_steering": paper[0] / 100, "paper_r2_throttle": paper[1] / 100,
-                     "val_windows": m["val_windows"], "epochs": epochs, "run": str(out / arch)})
-    result = {"preset": preset_name, "seed": seed, "data": str(data) if isinstance(data, (str, Path)) else "in-memory",
-              "val_episodes": m["val_episodes"], "rows": rows}
+        rows.append(
+            {
+                "arch": arch,
+                "name": NAMES[arch].format(n=pcfg.n_frames),
+                "input_px": pcfg.input_size,
+                "r2_steering": m["r2_steering"],
+                "r2_throttle": m["r2_throttle"],
+                "paper_r2_steering": paper[0] / 100,
+                "paper_r2_throttle": paper[1] / 100,
+                "val_windows": m["val_windows"],
+                "epochs": epochs,
+                "run": str(out / arch),
+            }
+        )
+    result = {
+        "preset": preset_name,
+        "seed": seed,
+        "data": str(data) if isinstance(data, (str, Path)) else "in-memory",
+        "val_episodes": m["val_episodes"],
+        "rows": rows,
+    }
     write_json_atomic(out / "table1.json", result)
     write_text_atomic(out / "table1.md", format_table1(result) + "\n")
     return result
@@ -58,8 +82,10 @@ def format_table1(result: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for r in result["rows"]:
-        lines.append(f"| {r['name']} | {r['input_px']} | {100 * r['r2_steering']:.0f} | {100 * r['r2_throttle']:.0f} "
-                     f"| {100 * r['paper_r2_steering']:.0f} | {100 * r['paper_r2_throttle']:.0f} |")
+        lines.append(
+            f"| {r['name']} | {r['input_px']} | {100 * r['r2_steering']:.0f} | {100 * r['r2_throttle']:.0f} "
+            f"| {100 * r['paper_r2_steering']:.0f} | {100 * r['paper_r2_throttle']:.0f} |"
+        )
     lines.append("")
     lines.append("Paper: 157 x 157 px RGB, about 20 minutes of real driving (OP-CAS, Table I).")
     return "\n".join(lines)

@@ -18,6 +18,7 @@ the step, and every epoch reseeds its shuffle, augmentation and dropout from
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 from pathlib import Path
@@ -26,7 +27,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from rc_testbed.atomic import write_json_atomic
+from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
+from rc_testbed.data import open_dataset
+from rc_testbed.data.episodes import episode_source
 from rc_testbed.data.view import FULL_FRAME, validate_crop
 from rc_testbed.errors import ConfigError, DeviceUnavailable
 from rc_testbed.policy.checkpoint import CheckpointMismatch, load_checkpoint, load_weights, save_checkpoint
@@ -34,6 +37,8 @@ from rc_testbed.policy.config import PolicyConfig, TrainConfig
 from rc_testbed.policy.loader import GateViolation, WindowLoader
 from rc_testbed.policy.metrics import regression_report
 from rc_testbed.policy.models import build, policy_loss
+
+logger = logging.getLogger(__name__)
 
 
 def config_difference(saved: dict, now: dict, prefix: str = "", limit: int = 4) -> str:
@@ -54,28 +59,32 @@ def resolve_device(device: str = "auto") -> torch.device:
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     if device == "cuda" and not torch.cuda.is_available():
-        raise DeviceUnavailable("--device cuda: torch sees no CUDA device (torch.cuda.is_available() is False); "
-                                "use --device cpu, or --device auto to take a GPU when there is one")
+        raise DeviceUnavailable(
+            "--device cuda: torch sees no CUDA device (torch.cuda.is_available() is False); "
+            "use --device cpu, or --device auto to take a GPU when there is one"
+        )
     return torch.device(device)
 
 
-def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+def split_episodes(episodes, val_fraction: float, seed: int, episode_attrs=None) -> tuple[list[int], list[int]]:
     """Seeded split of episode indices into (train, validation); at least one on each side.
 
-    Collected episodes and each DAgger round's episodes (collect.plan.episode_source)
-    are split separately, so extending a dataset by a round keeps the split of what
-    was there: a policy fine-tuned on the aggregate is never validated on episodes
-    it was first trained on.
+    Collected episodes and each DAgger round's episodes (data.episodes.episode_source,
+    read from the episodes' stored attributes when `episode_attrs` gives them) are split
+    separately, so extending a dataset by a round keeps the split of what was there: a
+    policy fine-tuned on the aggregate is never validated on episodes it was first
+    trained on.
     """
-    from rc_testbed.collect.plan import episode_source
-
+    attrs = episode_attrs or {}
     episodes = sorted(int(e) for e in episodes)
     if len(episodes) < 2:
-        raise ConfigError(f"need at least 2 episodes to hold one out for validation, got {len(episodes)}; "
-                          "record more (rc-testbed collect --episodes N)")
+        raise ConfigError(
+            f"need at least 2 episodes to hold one out for validation, got {len(episodes)}; "
+            "record more (rc-testbed collect --episodes N)"
+        )
     groups: dict[int, list[int]] = {}
     for e in episodes:
-        groups.setdefault(episode_source(e), []).append(e)
+        groups.setdefault(episode_source(e, attrs.get(e)), []).append(e)
     val = []
     for group in groups.values():
         if len(group) < 2:
@@ -92,15 +101,18 @@ def split_episodes(episodes, val_fraction: float, seed: int) -> tuple[list[int],
 def load_data(data, input_size: int, crop=FULL_FRAME):
     """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset."""
     if isinstance(data, (str, Path)):
-        from rc_testbed.data import open_dataset
         return open_dataset(data, image_size=input_size, crop=crop)
     if data.images.shape[1:3] != (input_size, input_size):
-        raise ConfigError(f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
-                         "open it with image_size=input_size")
+        raise ConfigError(
+            f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
+            "open it with image_size=input_size"
+        )
     loaded, wanted = validate_crop(data.crop), validate_crop(crop)
     if loaded != wanted:
-        raise ConfigError(f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
-                         "open it with crop=the policy's crop")
+        raise ConfigError(
+            f"dataset images were loaded with crop {loaded}, the model wants {wanted}; "
+            "open it with crop=the policy's crop"
+        )
     return data
 
 
@@ -136,8 +148,15 @@ def labelled_window_ends(ds, need: int, lead: int, episodes) -> np.ndarray:
     return ends[keep]
 
 
-def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
-          resume: bool = False, verbose: bool = True, on_epoch_end=None) -> dict:
+def train(
+    config: TrainConfig,
+    data,
+    out_dir: str | Path,
+    device: str = "auto",
+    resume: bool = False,
+    verbose: bool = True,
+    on_epoch_end=None,
+) -> dict:
     """Train one policy; returns the metrics written to out_dir/metrics.json.
 
     data: dataset directory (opened at the model's input size) or an opened dataset.
@@ -145,6 +164,7 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)  # what a killed run left half-written
     dev = resolve_device(device)
     if config.num_threads:
         torch.set_num_threads(config.num_threads)
@@ -156,7 +176,7 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     ds = load_data(data, pcfg.input_size, pcfg.crop)
 
     # Split by episode; labels come from gated frames only (earlier frames may be inputs).
-    train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed)
+    train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed, ds.episode_attrs)
     # A window of `span` consecutive frames inside one segment holds the strided stack too.
     need = max(pcfg.span, config.min_history_frames)
     lead = config.label_lead_frames
@@ -164,34 +184,57 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
     for name, idx in ends.items():
         if not ds.gate[idx + lead].all():
             raise GateViolation(f"dataset returned ungated {name} windows")
-    train_loader = WindowLoader(ds, ends["train"], pcfg.n_frames, pcfg.frame_stride, config.batch_size,
-                                shuffle=True, augment=config.augment, shift_px=config.shift_px, seed=config.seed,
-                                label_lead=lead)
+    train_loader = WindowLoader(
+        ds,
+        ends["train"],
+        pcfg.n_frames,
+        pcfg.frame_stride,
+        config.batch_size,
+        shuffle=True,
+        augment=config.augment,
+        shift_px=config.shift_px,
+        seed=config.seed,
+        label_lead=lead,
+    )
     val_loader = WindowLoader(ds, ends["val"], pcfg.n_frames, pcfg.frame_stride, 256, label_lead=lead)
 
     torch.manual_seed(config.seed)
     model = build(pcfg).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    history = {"train_loss": [], "val_loss": [], "val_r2_steering": [], "val_r2_throttle": [], "lr": []}
+    history: dict[str, list[float]] = {
+        "train_loss": [],
+        "val_loss": [],
+        "val_r2_steering": [],
+        "val_r2_throttle": [],
+        "lr": [],
+    }
     start_epoch, best_val = 0, float("inf")
     if config.init_from is not None:
         _init_weights(model, config.init_from)
     if resume and (out / "checkpoint.pt").exists():
         ckpt = load_checkpoint(out / "checkpoint.pt")
         if ckpt["train_config"] != config.to_dict():
-            raise ConfigError(f"--resume: {out / 'checkpoint.pt'} was made with another config "
-                              f"({config_difference(ckpt['train_config'], config.to_dict())}); resume with the "
-                              "saved settings, or pass --overwrite to start again")
+            raise ConfigError(
+                f"--resume: {out / 'checkpoint.pt'} was made with another config "
+                f"({config_difference(ckpt['train_config'], config.to_dict())}); resume with the "
+                "saved settings, or pass --overwrite to start again"
+            )
         load_weights(model, ckpt, source=str(out / "checkpoint.pt"))
         opt.load_state_dict(ckpt["optimizer"])
         start_epoch, best_val, history = ckpt["epoch"], ckpt["extra"]["best_val"], ckpt["extra"]["history"]
         if verbose:
-            print(f"resuming {out} after epoch {start_epoch}/{config.epochs}", file=sys.stderr)
+            logger.info("resuming %s after epoch %d/%d", out, start_epoch, config.epochs)
     elif resume and verbose:
-        print(f"--resume: no {out / 'checkpoint.pt'} yet, starting from epoch 1", file=sys.stderr)
-    write_json_atomic(out / "config.json",
-        {"train": config.to_dict(), "data": str(data) if isinstance(data, (str, Path)) else type(data).__name__,
-         "train_episodes": train_eps, "val_episodes": val_eps})
+        logger.info("--resume: no %s yet, starting from epoch 1", out / "checkpoint.pt")
+    write_json_atomic(
+        out / "config.json",
+        {
+            "train": config.to_dict(),
+            "data": str(data) if isinstance(data, (str, Path)) else type(data).__name__,
+            "train_episodes": train_eps,
+            "val_episodes": val_eps,
+        },
+    )
 
     amp = dev.type == "cuda"  # bf16 autocast on CUDA only; the CPU path stays float32 and deterministic
     total_steps = config.epochs * len(train_loader)
@@ -199,8 +242,14 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
         torch.manual_seed(config.seed * 100_003 + epoch)  # dropout of this epoch, independent of resumes
         model.train()
         running, seen = 0.0, 0
-        bar = tqdm(train_loader.epoch(epoch), total=len(train_loader), desc=f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}",
-                   disable=not verbose, file=sys.stderr, leave=False)
+        bar = tqdm(
+            train_loader.epoch(epoch),
+            total=len(train_loader),
+            desc=f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}",
+            disable=not verbose,
+            file=sys.stderr,
+            leave=False,
+        )
         for i, (pixels, labels) in enumerate(bar):
             lr = lr_at(epoch * len(train_loader) + i, total_steps, config.lr, config.warmup_frac)
             for group in opt.param_groups:
@@ -219,12 +268,19 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
         pred, target = predict(model, val_loader, dev)
         report = regression_report(target, pred)
         val_loss = report["mse_steering"] + report["mse_throttle"]
-        for key, value in (("train_loss", running / seen), ("val_loss", val_loss), ("lr", lr),
-                           ("val_r2_steering", report["r2_steering"]), ("val_r2_throttle", report["r2_throttle"])):
+        for key, value in (
+            ("train_loss", running / seen),
+            ("val_loss", val_loss),
+            ("lr", lr),
+            ("val_r2_steering", report["r2_steering"]),
+            ("val_r2_throttle", report["r2_throttle"]),
+        ):
             history[key].append(float(value))
         if verbose:
-            print(f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}: train {running / seen:.4f}  val {val_loss:.4f}  "
-                  f"R2 steer {report['r2_steering']:.3f} throttle {report['r2_throttle']:.3f}", file=sys.stderr)
+            logger.info(
+                f"{pcfg.arch} epoch {epoch + 1}/{config.epochs}: train {running / seen:.4f}  val {val_loss:.4f}  "
+                f"R2 steer {report['r2_steering']:.3f} throttle {report['r2_throttle']:.3f}"
+            )
         improved = val_loss < best_val
         best_val = min(best_val, val_loss)
         extra = {"best_val": best_val, "history": history}
@@ -235,29 +291,40 @@ def train(config: TrainConfig, data, out_dir: str | Path, device: str = "auto",
             on_epoch_end(epoch, history)
 
     pred, target = predict(model, val_loader, dev)
-    by_source = _report_by_source(ds.episode_id[ends["val"]], target, pred)
+    by_source = _report_by_source(ds.episode_id[ends["val"]], ds.episode_attrs, target, pred)
     best_epoch = int(np.argmin(history["val_loss"])) + 1
-    metrics = {"arch": pcfg.arch, "epochs": config.epochs, **regression_report(target, pred),
-               **({"held_out_by_source": by_source} if len(by_source) > 1 else {}),
-               "best_val_loss": best_val, "best_epoch": best_epoch,
-               # best.pt is what `rc-testbed evaluate` loads; its scores, beside the final weights' above.
-               "best_checkpoint": {"file": "best.pt", "epoch": best_epoch,
-                                   "r2_steering": history["val_r2_steering"][best_epoch - 1],
-                                   "r2_throttle": history["val_r2_throttle"][best_epoch - 1]},
-               "train_windows": int(len(ends["train"])), "val_windows": int(len(ends["val"])),
-               "train_episodes": train_eps, "val_episodes": val_eps, "history": history}
+    metrics = {
+        "arch": pcfg.arch,
+        "epochs": config.epochs,
+        **regression_report(target, pred),
+        **({"held_out_by_source": by_source} if len(by_source) > 1 else {}),
+        "best_val_loss": best_val,
+        "best_epoch": best_epoch,
+        # best.pt is what `rc-testbed evaluate` loads; its scores, beside the final weights' above.
+        "best_checkpoint": {
+            "file": "best.pt",
+            "epoch": best_epoch,
+            "r2_steering": history["val_r2_steering"][best_epoch - 1],
+            "r2_throttle": history["val_r2_throttle"][best_epoch - 1],
+        },
+        "train_windows": int(len(ends["train"])),
+        "val_windows": int(len(ends["val"])),
+        "train_episodes": train_eps,
+        "val_episodes": val_eps,
+        "history": history,
+    }
     write_json_atomic(out / "metrics.json", metrics)
     plot_losses(history, out / "loss.png", title=f"{pcfg.arch}: MSE steering + throttle")
     return metrics
 
 
-def _report_by_source(episode_ids, target, pred) -> dict:
+def _report_by_source(episode_ids, episode_attrs, target, pred) -> dict:
     """Held-out scores of the collected episodes ("collected") and of each DAgger round ("dagger_round_r")."""
-    from rc_testbed.collect.plan import episode_source
-
-    sources = np.array([episode_source(int(e)) for e in episode_ids])
-    return {("collected" if s == 0 else f"dagger_round_{s}"): regression_report(target[sources == s], pred[sources == s])
-            for s in sorted(set(sources.tolist()))}
+    sources = np.array([episode_source(int(e), episode_attrs.get(int(e))) for e in episode_ids])
+    return {
+        ("collected" if s == 0 else f"dagger_round_{s}"): regression_report(target[sources == s], pred[sources == s])
+        for s in sorted(set(sources.tolist()))
+    }
 
 
 def _init_weights(model, path: str) -> None:
@@ -265,15 +332,18 @@ def _init_weights(model, path: str) -> None:
     ckpt = load_checkpoint(path)
     saved = PolicyConfig.from_dict(ckpt["config"])
     if saved != model.config:
-        raise CheckpointMismatch(f"--init {path} holds {saved}, but the network to train is {model.config}; "
-                                 "train with the checkpoint's own settings")
+        raise CheckpointMismatch(
+            f"--init {path} holds {saved}, but the network to train is {model.config}; "
+            "train with the checkpoint's own settings"
+        )
     load_weights(model, ckpt, source=str(path))
 
 
 def plot_losses(history: dict, path: Path, title: str = "") -> None:
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - matplotlib only for the loss plot
+
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib only for the loss plot
 
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
     epochs = np.arange(1, len(history["train_loss"]) + 1)

@@ -27,7 +27,9 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 from collections import OrderedDict
+from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
 from rc_testbed import paths
@@ -40,8 +42,11 @@ from rc_testbed.suite.registry import KINDS, TaskKind, register_kind, resolve_ki
 from rc_testbed.suite.rewards import RewardConfig
 from rc_testbed.world.track import TrackConfig
 
-for _name, _kind in (("lane_keep", track_tasks.LANE_KEEP), ("overtake", track_tasks.OVERTAKE),
-                     ("obstacle_avoid", arena.OBSTACLE_AVOID)):
+for _name, _kind in (
+    ("lane_keep", track_tasks.LANE_KEEP),
+    ("overtake", track_tasks.OVERTAKE),
+    ("obstacle_avoid", arena.OBSTACLE_AVOID),
+):
     register_kind(_name, _kind)
 
 SCENARIOS: OrderedDict = OrderedDict()
@@ -49,13 +54,18 @@ ALL_TASKS: tuple = ()
 TAGS: tuple = ()
 
 
-def add_scenario(domain: str, task: str, kind: str, description: str = "", tags=(), kwargs: dict | None = None,
-                 where: str = "") -> None:
+def add_scenario(
+    domain: str, task: str, kind: str, description: str = "", tags=(), kwargs: dict | None = None, where: str = ""
+) -> None:
     """Register one scenario (what a table of `tasks/<domain>.toml` does); `kind` may be 'module:ATTRIBUTE'."""
     global ALL_TASKS, TAGS
     resolve_kind(kind, where or f"{domain}/{task}")
-    SCENARIOS[(domain, task)] = {"kind": kind, "description": description, "tags": list(tags),
-                                 "kwargs": dict(kwargs or {})}
+    SCENARIOS[(domain, task)] = {
+        "kind": kind,
+        "description": description,
+        "tags": list(tags),
+        "kwargs": dict(kwargs or {}),
+    }
     ALL_TASKS = tuple(SCENARIOS)
     TAGS = tuple(sorted({tag for entry in SCENARIOS.values() for tag in entry["tags"]}))
 
@@ -67,8 +77,15 @@ def add_scenarios(path) -> list[tuple[str, str]]:
         tables = tomllib.load(handle)
     added = []
     for task, entry in tables.items():
-        add_scenario(path.stem, task, entry["kind"], entry.get("description", ""), entry.get("tags", []),
-                     entry.get("kwargs", {}), where=f"{path.name}: task {task!r}")
+        add_scenario(
+            path.stem,
+            task,
+            entry["kind"],
+            entry.get("description", ""),
+            entry.get("tags", []),
+            entry.get("kwargs", {}),
+            where=f"{path.name}: task {task!r}",
+        )
         added.append((path.stem, task))
     return added
 
@@ -114,8 +131,12 @@ def build_config(config_cls, kwargs: dict, where: str):
     own_fields = {f.name for f in dataclasses.fields(config_cls)} - {"common"}
     unknown = sorted(set(kwargs) - common_fields - own_fields)
     if unknown:
-        raise TaskConfigError(f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}")
-    default_common = next(f for f in dataclasses.fields(config_cls) if f.name == "common").default_factory()
+        raise TaskConfigError(
+            f"{where}: unknown task keyword(s) {unknown}; valid: {sorted(own_fields | common_fields)}"
+        )
+    # Every task config's `common` field has a default_factory (dataclasses types it as maybe MISSING).
+    common_field = next(f for f in dataclasses.fields(config_cls) if f.name == "common")
+    default_common = cast(Callable[[], CommonConfig], common_field.default_factory)()
     common_kwargs = {k: kwargs.pop(k) for k in list(kwargs) if k in common_fields}
     try:
         if "randomization" in common_kwargs:
@@ -147,8 +168,10 @@ def _randomization(value):
         return RandomizationConfig(**value)
     if isinstance(value, RandomizationConfig):
         return value
-    raise TaskConfigError(f"randomization must be true/false, a group name {list(GROUPS)}, a list of groups, a dict of "
-                    f"ranges or a RandomizationConfig, got {value!r}")
+    raise TaskConfigError(
+        f"randomization must be true/false, a group name {list(GROUPS)}, a list of groups, a dict of "
+        f"ranges or a RandomizationConfig, got {value!r}"
+    )
 
 
 def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None):
@@ -168,5 +191,16 @@ def load(domain_name: str, task_name: str, task_kwargs: dict | None = None, envi
     return RCEnvironment(physics, task, **env_kwargs)
 
 
-__all__ = ["ALL_TASKS", "KINDS", "TAGS", "TaskKind", "add_scenario", "add_scenarios", "describe", "load",
-           "make_config", "register_kind", "tasks_with_tag"]
+__all__ = [
+    "ALL_TASKS",
+    "KINDS",
+    "TAGS",
+    "TaskKind",
+    "add_scenario",
+    "add_scenarios",
+    "describe",
+    "load",
+    "make_config",
+    "register_kind",
+    "tasks_with_tag",
+]

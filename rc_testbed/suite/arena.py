@@ -123,7 +123,9 @@ class ObstacleAvoidConfig:
             raise ValueError(f"obstacle_shapes must be from {OBSTACLE_SHAPES}, got {self.obstacle_shapes}")
         lo, hi = self.obstacle_speed_mps
         if not 0 <= lo <= hi:
-            raise ValueError(f"obstacle_speed_mps must be (min, max) with 0 <= min <= max, got {self.obstacle_speed_mps}")
+            raise ValueError(
+                f"obstacle_speed_mps must be (min, max) with 0 <= min <= max, got {self.obstacle_speed_mps}"
+            )
         if 2 * self.start_margin_m >= self.arena_size_m:
             raise ValueError("start_margin_m leaves no room to start in the arena")
 
@@ -323,11 +325,13 @@ class ObstacleAvoid(RCTask):
         self._last_xy = np.zeros(2)
         self._anchor_xy = np.zeros(2)
         self._anchor_t = 0.0
-        self._ids = None
+        self._ids: dict[str, np.ndarray] | None = None
 
     def _lookup(self, physics: RCPhysics) -> None:
         m = physics.model.ptr
-        bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBSTACLE_BODY.format(i)) for i in range(len(self.radii))]
+        bodies = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBSTACLE_BODY.format(i)) for i in range(len(self.radii))
+        ]
         sensors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, s) for s in RANGE_SENSORS]
         self._ids = {
             "mocap": np.array([m.body_mocapid[b] for b in bodies], dtype=int),
@@ -347,7 +351,7 @@ class ObstacleAvoid(RCTask):
         # The ego's keep-out disc covers the car (0.3 m) so spawns keep the clearance to its corners.
         keep_out = [(x, y, 0.3)]
         if c.other_car:
-            (ox, oy), = sample_clear_points(rng, [0.3], c.half_m - 0.5, keep_out, c.spawn_clearance_m)
+            ((ox, oy),) = sample_clear_points(rng, [0.3], c.half_m - 0.5, keep_out, c.spawn_clearance_m)
             set_car_pose(physics.model.ptr, physics.data.ptr, 1, ox, oy, rng.uniform(-np.pi, np.pi), 0.0)
             keep_out.append((ox, oy, 0.3))
         self.obstacle_pos = sample_clear_points(rng, self.radii, c.half_m, keep_out, c.spawn_clearance_m)
@@ -367,6 +371,7 @@ class ObstacleAvoid(RCTask):
 
     def _write_obstacles(self, physics: RCPhysics) -> None:
         if len(self.radii):
+            assert self._ids is not None  # looked up by place_cars
             physics.data.mocap_pos[self._ids["mocap"], :2] = self.obstacle_pos
 
     # ----- stepping hooks ----------------------------------------------------------
@@ -429,6 +434,7 @@ class ObstacleAvoid(RCTask):
         """The three ray lengths (m): left, centre, right, in [0, rangefinder_max_m]."""
         if self._ids is None:
             self._lookup(physics)
+        assert self._ids is not None
         d = physics.data
         raw = d.sensordata[self._ids["sensor_adr"]]
         sites = self._ids["sites"]
@@ -455,8 +461,9 @@ class ObstacleAvoid(RCTask):
         spec = collections.OrderedDict()
         if self.n_cars > 1:
             spec["others_ego_frame"] = specs.Array((1, 4), np.float64, name="others_ego_frame")
-        spec["rangefinder"] = specs.BoundedArray((3,), np.float64, 0.0, self.config.rangefinder_max_m,
-                                                 name="rangefinder")
+        spec["rangefinder"] = specs.BoundedArray(
+            (3,), np.float64, 0.0, self.config.rangefinder_max_m, name="rangefinder"
+        )
         return spec
 
 

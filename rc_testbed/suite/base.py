@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast
 
 import mujoco
 import numpy as np
@@ -33,12 +34,18 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
+from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
+from rc_testbed.gl import apply_render_quality
 from rc_testbed.suite import rewards
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import RandomizationConfig, randomize
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M, CarState
 from rc_testbed.world.interface import DEFAULT_PROFILE, InterfaceProfile, get_profile
 from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta
+
+if TYPE_CHECKING:
+    from rc_testbed.drivers.base import Driver
+    from rc_testbed.fisheye import FisheyeRenderer
 
 CONTROL_TIMESTEP_S = 0.04  # the paper's 25 Hz
 TERMINAL_STATUSES = ("lap_complete", "overtake_complete", "crashed", "off_track", "immobilized")
@@ -84,17 +91,17 @@ class RCTask(base.Task):
         self.top_speed_mps = np.zeros(n_cars)
         self.applied_commands = np.zeros((n_cars, 2))
         self._last_s = np.zeros(n_cars)
-        self._drivers: dict[int, object] = {}
-        self._renderer = None
-        self._nominal = None
+        self._drivers: dict[int, Driver] = {}
+        self._renderer: FisheyeRenderer | None = None
+        self._nominal: dict[str, Any] | None = None
         self.randomization_draws: dict = {}
-        self.interface_profile: InterfaceProfile = common.interface
+        self.interface_profile = cast(InterfaceProfile, common.interface)  # CommonConfig resolved it
 
     # ----- hooks for subclasses -------------------------------------------------
     def place_cars(self, physics: RCPhysics) -> None:
         raise NotImplementedError
 
-    def scripted_drivers(self, physics: RCPhysics) -> dict[int, object]:
+    def scripted_drivers(self, physics: RCPhysics) -> dict[int, Driver]:
         """Drivers of the cars that take no actions, by car index."""
         return {}
 
@@ -138,13 +145,15 @@ class RCTask(base.Task):
     def zero_reward_terms(self) -> dict[str, float]:
         return _zero_terms()
 
-    def domain_reward_terms(self, physics: RCPhysics, states: list[CarState], agent: int, delta_m: float,
-                            contacts) -> dict[str, float]:
+    def domain_reward_terms(
+        self, physics: RCPhysics, states: list[CarState], agent: int, delta_m: float, contacts
+    ) -> dict[str, float]:
         """The reward terms of one acting car for this step (their sum is the reward)."""
         lat = states[agent].lateral_m
         in_a_lane = any(in_lane(physics.track, lat, lane, CAR_HALF_WIDTH_M) for lane in LANES)
-        return rewards.reward_terms(delta_m, in_a_lane, any(agent in pair for pair in contacts),
-                                    self.status == "off_track", self.common.reward)
+        return rewards.reward_terms(
+            delta_m, in_a_lane, any(agent in pair for pair in contacts), self.status == "off_track", self.common.reward
+        )
 
     def domain_observations(self, physics: RCPhysics, agent: int, states: list[CarState]) -> dict[str, np.ndarray]:
         """Observation terms after speed, pose and progress: the track frame here."""
@@ -185,7 +194,8 @@ class RCTask(base.Task):
         for driver in self._drivers.values():
             # Drivers take a numpy Generator; derive it from dm_control's RandomState.
             driver.reset(np.random.default_rng(self.random.randint(2**31 - 1)))
-        profile = self.common.interface.scaled(draws.get("delay_scale", 1.0), draws.get("servo_slew_scale", 1.0))
+        nominal_chain = cast(InterfaceProfile, self.common.interface)  # CommonConfig resolved it
+        profile = nominal_chain.scaled(draws.get("delay_scale", 1.0), draws.get("servo_slew_scale", 1.0))
         self.interface_profile = profile
         # Drawn last, and only when the chain is random, so the ideal chain leaves the
         # episode's other draws as they were before interfaces existed.
@@ -194,7 +204,7 @@ class RCTask(base.Task):
         physics.start_interfaces(profile, rng)
         # The nominal delay, not this episode's randomised one: no cue tells a driver the draw. (The
         # rollout over that horizon uses this episode's servo speed: the expert is privileged.)
-        physics.compensation_horizon_s = self.common.interface.mean_delay_s()
+        physics.compensation_horizon_s = nominal_chain.mean_delay_s()
 
     def action_spec(self, physics: RCPhysics):
         spec = specs.BoundedArray(
@@ -274,16 +284,11 @@ class RCTask(base.Task):
 
     def _render(self, physics: RCPhysics) -> np.ndarray:
         if self._renderer is None:
-            from rc_testbed.fisheye import FisheyeLens, FisheyeRenderer
-            from rc_testbed.gl import apply_render_quality
-
             apply_render_quality(physics.model.ptr, self.common.render_quality)
 
             mounts = [physics.fleet.handles[a].fisheye_camera for a in range(self.common.agents)]
             lens = FisheyeLens(size=self.common.image_size, fov_deg=self.common.fov_deg)
-            self._renderer = FisheyeRenderer(
-                physics.model.ptr, mounts, lens=lens, quality=self.common.render_quality
-            )
+            self._renderer = FisheyeRenderer(physics.model.ptr, mounts, lens=lens, quality=self.common.render_quality)
         return self._renderer.render(physics.data.ptr)
 
     @property

@@ -14,12 +14,18 @@ mode use `rc_testbed.suite.load` directly.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import gymnasium
+import mujoco
 import numpy as np
 from dm_env import specs
 from gymnasium import spaces
 
 from rc_testbed import suite
+
+if TYPE_CHECKING:
+    import mujoco
 
 ENV_VERSION = 1  # v1: every car drives through the vehicle interface (the paper car by default)
 
@@ -50,11 +56,11 @@ class RCGymEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self._env = suite.load(domain, task, task_kwargs, environment_kwargs)
-        self.observation_space = spaces.Dict(
+        self.observation_space: spaces.Dict = spaces.Dict(
             {name: _space(spec) for name, spec in self._env.observation_spec().items()}
         )
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(2,), dtype=np.float32)
-        self._renderer = None
+        self._renderer: mujoco.Renderer | None = None
 
     @property
     def dm_env(self):
@@ -62,8 +68,10 @@ class RCGymEnv(gymnasium.Env):
         return self._env
 
     def _obs(self, observation) -> dict:
-        return {name: np.asarray(value, dtype=self.observation_space[name].dtype).copy()
-                for name, value in observation.items()}
+        return {
+            name: np.asarray(value, dtype=self.observation_space[name].dtype).copy()
+            for name, value in observation.items()
+        }
 
     def _info(self) -> dict:
         task = self._env.task
@@ -86,12 +94,17 @@ class RCGymEnv(gymnasium.Env):
         terminated = bool(timestep.last() and timestep.discount == 0.0)
         truncated = bool(timestep.last() and not terminated)
         info = self._info()
-        return self._obs(timestep.observation), float(timestep.reward or 0.0), terminated, truncated, {**info, "status": status}
+        return (
+            self._obs(timestep.observation),
+            float(timestep.reward or 0.0),
+            terminated,
+            truncated,
+            {**info, "status": status},
+        )
 
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        import mujoco
 
         physics = self._env.physics
         if self._renderer is None:

@@ -24,15 +24,16 @@ class RCPhysics(dm_mujoco.Physics):
     fleet: Fleet
 
     @classmethod
-    def from_scene(cls, model: mujoco.MjModel, track: TrackConfig) -> "RCPhysics":
+    def from_scene(cls, model: mujoco.MjModel, track: TrackConfig) -> RCPhysics:
         physics = cls.from_model(wrapper.MjModel(model))
         physics.track = track
         physics.fleet = Fleet(physics.model.ptr, track)
         physics.interfaces = []
         physics.compensation_horizon_s = 0.0  # how far ahead scripted drivers look (the task sets it)
         fleet = physics.fleet
-        physics.contact_watch = ContactWatch(model, [h.body_id for h in fleet.handles],
-                                             [h.geom_ids for h in fleet.handles], fleet.floor_geom)
+        physics.contact_watch = ContactWatch(
+            model, [h.body_id for h in fleet.handles], [h.geom_ids for h in fleet.handles], fleet.floor_geom
+        )
         physics._touched = set()
         return physics
 
@@ -63,9 +64,18 @@ class RCPhysics(dm_mujoco.Physics):
         predicted = []
         for state, interface in zip(states, self.interfaces):
             current, target, flight = interface.steering_schedule(now)
-            x, y, yaw, rate = rollout_pose(state.x_m, state.y_m, state.yaw_rad, state.speed_mps, current, target,
-                                           flight, horizon_s, interface.drive.wheelbase_m,
-                                           interface.profile.servo_slew_rad_s)
+            x, y, yaw, rate = rollout_pose(
+                state.x_m,
+                state.y_m,
+                state.yaw_rad,
+                state.speed_mps,
+                current,
+                target,
+                flight,
+                horizon_s,
+                interface.drive.wheelbase_m,
+                interface.profile.servo_slew_rad_s,
+            )
             predicted.append(with_pose(self.track, state, x, y, yaw, rate))
         return predicted
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ class RandomizationConfig:
         return asdict(self)
 
     @classmethod
-    def for_groups(cls, groups) -> "RandomizationConfig":
+    def for_groups(cls, groups) -> RandomizationConfig:
         """Default ranges for the named groups (see GROUPS), every other range off."""
         groups = [groups] if isinstance(groups, str) else list(groups)
         unknown = sorted(set(groups) - set(GROUPS))
@@ -68,17 +69,24 @@ GROUPS = {
     "actuators": ("steering_trim_rad", "motor_gain", "delay_scale", "servo_slew_scale"),
 }
 # The value of each range that perturbs nothing.
-OFF = {
-    "friction_scale": (1.0, 1.0), "mass_scale": (1.0, 1.0), "motor_gain": (1.0, 1.0), "steering_trim_rad": 0.0,
-    "camera_shift_m": 0.0, "camera_tilt_rad": 0.0, "light_scale": (1.0, 1.0), "floor_tint": 0.0,
-    "delay_scale": (1.0, 1.0), "servo_slew_scale": (1.0, 1.0),
+OFF: dict[str, Any] = {
+    "friction_scale": (1.0, 1.0),
+    "mass_scale": (1.0, 1.0),
+    "motor_gain": (1.0, 1.0),
+    "steering_trim_rad": 0.0,
+    "camera_shift_m": 0.0,
+    "camera_tilt_rad": 0.0,
+    "light_scale": (1.0, 1.0),
+    "floor_tint": 0.0,
+    "delay_scale": (1.0, 1.0),
+    "servo_slew_scale": (1.0, 1.0),
 }
 
 
 def randomize(physics, nominal: dict, rng: np.random.RandomState, config: RandomizationConfig) -> dict:
     """Perturb `physics.model` around `nominal`; returns the draws (for logs)."""
     m = physics.model.ptr
-    draws = {}
+    draws: dict[str, Any] = {}
     friction = rng.uniform(*config.friction_scale)
     m.geom_friction[:] = nominal["geom_friction"]
     m.geom_friction[:, 0] *= friction
@@ -103,8 +111,13 @@ def randomize(physics, nominal: dict, rng: np.random.RandomState, config: Random
         tilt = rng.uniform(-1, 1) * config.camera_tilt_rad
         m.cam_pos[cam] += shift
         m.cam_quat[cam] = _pitch(m.cam_quat[cam], tilt)
-        draws[f"car{car}"] = {"mass_scale": scale, "motor_gain": drive.motor_gain, "trim": drive.steering_trim_rad,
-                              "camera_shift_m": shift.tolist(), "camera_tilt_rad": tilt}
+        draws[f"car{car}"] = {
+            "mass_scale": scale,
+            "motor_gain": drive.motor_gain,
+            "trim": drive.steering_trim_rad,
+            "camera_shift_m": shift.tolist(),
+            "camera_tilt_rad": tilt,
+        }
 
     light = rng.uniform(*config.light_scale)
     m.light_diffuse[:] = nominal["light_diffuse"] * light

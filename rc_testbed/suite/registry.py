@@ -9,8 +9,8 @@ object in the scenario itself (`kind = "my_package.my_module:MY_KIND"`).
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from rc_testbed.errors import TaskConfigError
 
@@ -43,8 +43,10 @@ def resolve_kind(name: str, where: str = "") -> TaskKind:
         return KINDS[name]
     prefix = f"{where}: " if where else ""
     if ":" not in name:
-        raise TaskConfigError(f"{prefix}unknown task kind {name!r}; registered kinds are {sorted(KINDS)}, "
-                              f"or name one as 'module:ATTRIBUTE'")
+        raise TaskConfigError(
+            f"{prefix}unknown task kind {name!r}; registered kinds are {sorted(KINDS)}, "
+            f"or name one as 'module:ATTRIBUTE'"
+        )
     module_name, _, attribute = name.partition(":")
     try:
         kind = getattr(importlib.import_module(module_name), attribute)

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rc_testbed.drivers.leader import Leader, Stationary
 from rc_testbed.suite.base import CommonConfig, RCTask
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.registry import TaskKind
@@ -129,8 +130,15 @@ class LaneKeep(RCTask):
         # Small lateral and heading jitter so seeds differ even with a fixed start.
         d0 = lane_center_offset(track, self.ego_lane) + self.random.uniform(-0.05, 0.05)
         x, y, yaw = pose_on_track(track, s0, d0)
-        set_car_pose(physics.model.ptr, physics.data.ptr, 0, x, y, yaw + self.random.uniform(-0.03, 0.03),
-                     self.config.start_speed_mps)
+        set_car_pose(
+            physics.model.ptr,
+            physics.data.ptr,
+            0,
+            x,
+            y,
+            yaw + self.random.uniform(-0.03, 0.03),
+            self.config.start_speed_mps,
+        )
         if self.n_cars > 1:
             other_lane = LANE_OUTER if self.ego_lane == LANE_INNER else LANE_INNER
             x, y, yaw = pose_on_track(track, s0 + 0.5 * track.length_m, lane_center_offset(track, other_lane))
@@ -139,10 +147,11 @@ class LaneKeep(RCTask):
     def scripted_drivers(self, physics: RCPhysics) -> dict:
         if self.n_cars == 1 or self.common.agents > 1:
             return {}
-        from rc_testbed.drivers.leader import Leader
 
         other_lane = LANE_OUTER if self.ego_lane == LANE_INNER else LANE_INNER
-        return {1: Leader(physics.track, other_lane, speed_fraction=1.0, reference_speed_mps=self.config.other_speed_mps)}
+        return {
+            1: Leader(physics.track, other_lane, speed_fraction=1.0, reference_speed_mps=self.config.other_speed_mps)
+        }
 
     def check_outcome(self, physics: RCPhysics, states: list[CarState]) -> str | None:
         laps = self.config.laps
@@ -185,7 +194,6 @@ class Overtake(RCTask):
     def scripted_drivers(self, physics: RCPhysics) -> dict:
         if self.common.agents > 1:
             return {}
-        from rc_testbed.drivers.leader import Leader, Stationary
 
         if self.config.speed_ratio == 0.0:
             return {1: Stationary()}

@@ -21,8 +21,10 @@ naming the car and the field.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 
 class CommandError(ValueError):
@@ -42,27 +44,27 @@ class DriveTrainConfig:
     steering_trim_rad: float = 0.0  # mechanical trim (domain randomisation sets it)
     motor_gain: float = 1.0  # scales the no-load speed (domain randomisation sets it)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def validate_command(steering, throttle, car: str = "car") -> tuple[float, float]:
+def validate_command(steering: npt.ArrayLike, throttle: npt.ArrayLike, car: str = "car") -> tuple[float, float]:
     """Clip a command to [-1, 1]; raise CommandError on NaN/inf or non-scalars."""
-    values = []
+    values: list[float] = []
     for field, value in (("steering", steering), ("throttle", throttle)):
         array = np.asarray(value, dtype=float)
         if array.shape not in ((), (1,)):
             raise CommandError(f"{car}: {field} must be a scalar, got shape {array.shape}")
         scalar = float(array.reshape(()))
         if not np.isfinite(scalar):
-            raise CommandError(
-                f"{car}: {field} is {scalar!r}; commands must be finite numbers in [-1, 1]"
-            )
+            raise CommandError(f"{car}: {field} is {scalar!r}; commands must be finite numbers in [-1, 1]")
         values.append(min(1.0, max(-1.0, scalar)))
     return values[0], values[1]
 
 
-def ackermann_angles(delta_rad, wheelbase_m: float, track_width_m: float):
+def ackermann_angles(
+    delta_rad: npt.ArrayLike, wheelbase_m: float, track_width_m: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(left, right) front wheel angles (rad) for a virtual bicycle angle `delta_rad`.
 
     Both wheels' axles then meet the rear axle's line at one point, so neither

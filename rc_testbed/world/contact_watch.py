@@ -17,6 +17,8 @@ not spheres because an arena wall's bounding sphere holds most of the arena.)
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+
 import mujoco
 import numpy as np
 
@@ -24,7 +26,7 @@ import numpy as np
 MAX_CLOSING_SPEED_MPS = 16.0
 
 
-def car_bounding_radius(model: mujoco.MjModel, body_id: int, geom_ids) -> float:
+def car_bounding_radius(model: mujoco.MjModel, body_id: int, geom_ids: Iterable[int]) -> float:
     """Radius (m) about body `body_id`'s origin of a sphere holding the geoms `geom_ids`, at qpos0."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
@@ -34,7 +36,7 @@ def car_bounding_radius(model: mujoco.MjModel, body_id: int, geom_ids) -> float:
     return float(reach.max())
 
 
-def colliding_geoms(model: mujoco.MjModel, exclude) -> np.ndarray:
+def colliding_geoms(model: mujoco.MjModel, exclude: Iterable[int]) -> np.ndarray:
     """Ids of the geoms that can collide with something (contype or conaffinity set), minus `exclude`."""
     can_collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     ids = np.flatnonzero(can_collide)
@@ -44,8 +46,14 @@ def colliding_geoms(model: mujoco.MjModel, exclude) -> np.ndarray:
 class ContactWatch:
     """Says whether any car may touch another car or an obstacle within the next `duration_s`."""
 
-    def __init__(self, model: mujoco.MjModel, car_bodies, car_geoms, floor_geom: int,
-                 max_closing_speed_mps: float = MAX_CLOSING_SPEED_MPS):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        car_bodies: Sequence[int],
+        car_geoms: Sequence[Iterable[int]],
+        floor_geom: int,
+        max_closing_speed_mps: float = MAX_CLOSING_SPEED_MPS,
+    ) -> None:
         self.car_bodies = np.asarray(car_bodies, dtype=int)
         self.car_radii = np.array([car_bounding_radius(model, b, g) for b, g in zip(car_bodies, car_geoms)])
         owned = set().union(*car_geoms) | {floor_geom}
@@ -76,8 +84,12 @@ class ContactWatch:
             if (gaps < reach).any():
                 return True
         if len(self.boxes):
-            gaps = box_distances(cars, data.geom_xpos[self.boxes], data.geom_xmat[self.boxes].reshape(-1, 3, 3),
-                                 self.box_half_sizes) - self.car_radii[:, None]
+            gaps = (
+                box_distances(
+                    cars, data.geom_xpos[self.boxes], data.geom_xmat[self.boxes].reshape(-1, 3, 3), self.box_half_sizes
+                )
+                - self.car_radii[:, None]
+            )
             if (gaps < reach).any():
                 return True
         return False
@@ -87,4 +99,5 @@ def box_distances(points: np.ndarray, centres: np.ndarray, rotations: np.ndarray
     """(P, B) distances (m) from points (P, 3) to oriented boxes (B: centre, world-from-box rotation, half sizes); 0 inside."""
     local = np.einsum("pbj,bjk->pbk", points[:, None] - centres[None], rotations)  # R^T (p - c) for each box
     outside = np.maximum(np.abs(local) - half_sizes[None], 0.0)
-    return np.linalg.norm(outside, axis=-1)
+    distances: np.ndarray = np.linalg.norm(outside, axis=-1)
+    return distances

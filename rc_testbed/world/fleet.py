@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from rc_testbed.world import names
 from rc_testbed.world.commands import DriveTrainConfig, command_to_ctrl, validate_command
@@ -40,7 +41,7 @@ class CarState:
 class Fleet:
     """The cars of one scene: command them and read their states."""
 
-    def __init__(self, model: mujoco.MjModel, track: TrackConfig, drive: DriveTrainConfig | None = None):
+    def __init__(self, model: mujoco.MjModel, track: TrackConfig, drive: DriveTrainConfig | None = None) -> None:
         self.model = model
         self.track = track
         self.n_cars = count_cars(model)
@@ -53,7 +54,9 @@ class Fleet:
         for h in self.handles:
             self._geom_owner[list(h.geom_ids)] = h.index
 
-    def apply(self, data: mujoco.MjData, index: int, steering, throttle) -> tuple[float, float]:
+    def apply(
+        self, data: mujoco.MjData, index: int, steering: npt.ArrayLike, throttle: npt.ArrayLike
+    ) -> tuple[float, float]:
         """Validate, clip and apply a normalised command to car `index` at once; returns what was applied.
 
         No delay and an instant servo (the `ideal` vehicle interface); the tasks send
@@ -91,7 +94,7 @@ class Fleet:
 
     def contacts(self, data: mujoco.MjData) -> list[tuple[int, int]]:
         """Pairs (car, other) in contact now; other is another car's index or -2 for a non-floor object."""
-        pairs = set()
+        pairs: set[tuple[int, int]] = set()
         for k in range(data.ncon):
             g1, g2 = data.contact.geom1[k], data.contact.geom2[k]
             if self.floor_geom in (g1, g2):

@@ -32,11 +32,17 @@ import dataclasses
 import math
 from collections import deque
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from rc_testbed.world.commands import DriveTrainConfig, ackermann_angles, command_to_ctrl, validate_command
 
+if TYPE_CHECKING:
+    import mujoco
+
+    from rc_testbed.world.scene import CarHandles
 
 # The steering servos' ctrlrange (rc_car.xml) caps a wheel's set-point rate at 100 rad/s; the
 # inner wheel turns up to ~1.3x the virtual angle, so faster finite servos would be clipped.
@@ -58,7 +64,7 @@ class InterfaceProfile:
     esc_double_tap_reverse: bool = True  # False: a negative command brakes, then reverses, at once
     esc_neutral_band: float = 0.05  # |throttle| below this is neutral to the ESC
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.servo_slew_rad_s is None:  # JSON has no infinity: null stands for an instant servo
             object.__setattr__(self, "servo_slew_rad_s", math.inf)
         for field in ("camera_fps", "readout_s", "compute_s", "compute_jitter_s", "transport_s", "pwm_hz"):
@@ -68,8 +74,10 @@ class InterfaceProfile:
         if self.compute_jitter_s > self.compute_s:
             raise ValueError(f"interface {self.name!r}: compute_jitter_s ({self.compute_jitter_s}) exceeds compute_s")
         if not (0 < self.servo_slew_rad_s <= MAX_FINITE_SLEW_RAD_S or math.isinf(self.servo_slew_rad_s)):
-            raise ValueError(f"interface {self.name!r}: servo_slew_rad_s must be in (0, {MAX_FINITE_SLEW_RAD_S}] "
-                             f"rad/s or inf (instant), got {self.servo_slew_rad_s}")
+            raise ValueError(
+                f"interface {self.name!r}: servo_slew_rad_s must be in (0, {MAX_FINITE_SLEW_RAD_S}] "
+                f"rad/s or inf (instant), got {self.servo_slew_rad_s}"
+            )
         if not 0 <= self.esc_neutral_band < 1:
             raise ValueError(f"interface {self.name!r}: esc_neutral_band must be in [0, 1)")
 
@@ -89,7 +97,7 @@ class InterfaceProfile:
         frame_age = self.readout_s + 0.5 * self.frame_period_s
         return frame_age + self.compute_s + self.transport_s + 0.5 * self.pwm_period_s
 
-    def with_mean_delay(self, total_s: float) -> "InterfaceProfile":
+    def with_mean_delay(self, total_s: float) -> InterfaceProfile:
         """The same chain with every delay part scaled so the mean total is `total_s`.
 
         The actuator models (slew, ESC) and the jitter's shape stay; 0 removes every delay.
@@ -98,24 +106,29 @@ class InterfaceProfile:
             raise ValueError(f"mean delay must be a finite number >= 0 s, got {total_s!r}")
         mean = self.mean_delay_s()
         if total_s == 0:
-            return dataclasses.replace(self, camera_fps=0.0, readout_s=0.0, compute_s=0.0, compute_jitter_s=0.0,
-                                       transport_s=0.0, pwm_hz=0.0)
+            return dataclasses.replace(
+                self, camera_fps=0.0, readout_s=0.0, compute_s=0.0, compute_jitter_s=0.0, transport_s=0.0, pwm_hz=0.0
+            )
         if mean == 0:
             # No part to scale: the whole delay becomes transport.
             return dataclasses.replace(self, transport_s=total_s)
         k = total_s / mean
         return dataclasses.replace(
             self,
-            camera_fps=self.camera_fps / k, readout_s=self.readout_s * k, compute_s=self.compute_s * k,
-            compute_jitter_s=self.compute_jitter_s * k, transport_s=self.transport_s * k, pwm_hz=self.pwm_hz / k,
+            camera_fps=self.camera_fps / k,
+            readout_s=self.readout_s * k,
+            compute_s=self.compute_s * k,
+            compute_jitter_s=self.compute_jitter_s * k,
+            transport_s=self.transport_s * k,
+            pwm_hz=self.pwm_hz / k,
         )
 
-    def scaled(self, delay_scale: float = 1.0, slew_scale: float = 1.0) -> "InterfaceProfile":
+    def scaled(self, delay_scale: float = 1.0, slew_scale: float = 1.0) -> InterfaceProfile:
         """Domain randomisation of the chain: delays times `delay_scale`, servo speed times `slew_scale`."""
         profile = self.with_mean_delay(self.mean_delay_s() * delay_scale)
         return dataclasses.replace(profile, servo_slew_rad_s=self.servo_slew_rad_s * slew_scale)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain JSON values (an instant servo's infinite rate is null)."""
         d = asdict(self)
         if math.isinf(d["servo_slew_rad_s"]):
@@ -127,14 +140,21 @@ class InterfaceProfile:
 PAPER = InterfaceProfile()
 # No delay, instant steering, an ESC that reverses at once: the simulator's idealisation, named as such.
 IDEAL = InterfaceProfile(
-    name="ideal", camera_fps=0.0, readout_s=0.0, compute_s=0.0, compute_jitter_s=0.0, transport_s=0.0,
-    pwm_hz=0.0, servo_slew_rad_s=math.inf, esc_double_tap_reverse=False,
+    name="ideal",
+    camera_fps=0.0,
+    readout_s=0.0,
+    compute_s=0.0,
+    compute_jitter_s=0.0,
+    transport_s=0.0,
+    pwm_hz=0.0,
+    servo_slew_rad_s=math.inf,
+    esc_double_tap_reverse=False,
 )
 PROFILES = {"paper": PAPER, "ideal": IDEAL}
 DEFAULT_PROFILE = "paper"
 
 
-def get_profile(value, mean_delay_s: float | None = None) -> InterfaceProfile:
+def get_profile(value: InterfaceProfile | str | dict[str, Any], mean_delay_s: float | None = None) -> InterfaceProfile:
     """A profile from a name, a dict ({"base": name, **fields}) or a profile; then the delay override."""
     if isinstance(value, InterfaceProfile):
         profile = value
@@ -207,8 +227,14 @@ class CarInterface:
     steps, with no Python in between.
     """
 
-    def __init__(self, profile: InterfaceProfile, handles, drive: DriveTrainConfig, rng: np.random.Generator,
-                 dt_s: float):
+    def __init__(
+        self,
+        profile: InterfaceProfile,
+        handles: CarHandles,
+        drive: DriveTrainConfig,
+        rng: np.random.Generator,
+        dt_s: float,
+    ) -> None:
         self.profile, self.handles, self.drive, self.rng, self.dt_s = profile, handles, drive, rng, dt_s
         self.pwm_phase_s = float(rng.uniform(0.0, profile.pwm_period_s)) if profile.pwm_hz > 0 else 0.0
         self.pending: deque[tuple[float, float, float]] = deque()  # (takes effect at, steering, throttle)
@@ -217,7 +243,7 @@ class CarInterface:
         self.ramp_end_s = math.inf
         self._last_due_s = -math.inf
 
-    def submit(self, now_s: float, steering, throttle) -> tuple[float, float]:
+    def submit(self, now_s: float, steering: npt.ArrayLike, throttle: npt.ArrayLike) -> tuple[float, float]:
         """Send a command computed from the frame of time `now_s`; returns the clipped command."""
         steering, throttle = validate_command(steering, throttle, car=f"car{self.handles.index}")
         ready = now_s + draw_delay_s(self.profile, self.rng)
@@ -230,7 +256,7 @@ class CarInterface:
     def next_event_s(self) -> float:
         return min(self.pending[0][0] if self.pending else math.inf, self.ramp_end_s)
 
-    def apply_due(self, data, now_s: float) -> None:
+    def apply_due(self, data: mujoco.MjData, now_s: float) -> None:
         """Apply what is due at a physics step starting at `now_s`: arrived commands, a finished ramp."""
         eps = 1e-9
         if self.ramp_end_s <= now_s + eps:
@@ -273,7 +299,7 @@ class CarInterface:
         start, origin, target, span = self._ramp_from
         return origin + (target - origin) * min(1.0, (now_s - start) / span)
 
-    def _set_steering(self, data, virtual_rad: float) -> None:
+    def _set_steering(self, data: mujoco.MjData, virtual_rad: float) -> None:
         left, right = ackermann_angles(virtual_rad, self.drive.wheelbase_m, self.drive.track_width_m)
         act = self.handles.steer_act_adr
         data.act[act[0]], data.act[act[1]] = left, right

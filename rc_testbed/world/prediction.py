@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -21,8 +22,18 @@ from rc_testbed.world.track import TrackConfig, track_coordinates
 PREDICTION_STEP_S = 0.004
 
 
-def rollout_pose(x_m: float, y_m: float, yaw_rad: float, speed_mps: float, steer_rad: float, target_rad: float,
-                 schedule, horizon_s: float, wheelbase_m: float, slew_rad_s: float) -> tuple[float, float, float, float]:
+def rollout_pose(
+    x_m: float,
+    y_m: float,
+    yaw_rad: float,
+    speed_mps: float,
+    steer_rad: float,
+    target_rad: float,
+    schedule: Iterable[tuple[float, float]],
+    horizon_s: float,
+    wheelbase_m: float,
+    slew_rad_s: float,
+) -> tuple[float, float, float, float]:
     """(x, y, yaw, yaw rate) of the chassis origin (mid-wheelbase) after `horizon_s`.
 
     steer_rad: the virtual steering angle now; target_rad: where the servo is heading;
@@ -47,13 +58,20 @@ def rollout_pose(x_m: float, y_m: float, yaw_rad: float, speed_mps: float, steer
     return ax + half * math.cos(yaw), ay + half * math.sin(yaw), yaw, rate
 
 
-def with_pose(track: TrackConfig, state: CarState, x_m: float, y_m: float, yaw_rad: float,
-              yaw_rate_rad_s: float | None = None) -> CarState:
+def with_pose(
+    track: TrackConfig, state: CarState, x_m: float, y_m: float, yaw_rad: float, yaw_rate_rad_s: float | None = None
+) -> CarState:
     """`state` moved to a new pose, its track coordinates recomputed."""
     s, d, heading_error, curvature = track_coordinates(track, x_m, y_m, yaw_rad)
     yaw = float(np.angle(np.exp(1j * yaw_rad)))
     return dataclasses.replace(
-        state, x_m=float(x_m), y_m=float(y_m), yaw_rad=yaw, s_m=float(s), lateral_m=float(d),
-        heading_error_rad=float(heading_error), curvature_1pm=float(curvature),
+        state,
+        x_m=float(x_m),
+        y_m=float(y_m),
+        yaw_rad=yaw,
+        s_m=float(s),
+        lateral_m=float(d),
+        heading_error_rad=float(heading_error),
+        curvature_1pm=float(curvature),
         yaw_rate_rad_s=state.yaw_rate_rad_s if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
     )

@@ -7,6 +7,7 @@ the rasterised track (see track_texture.py).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -39,12 +40,12 @@ class SceneConfig:
     texture_seed: int = 0
     offscreen_px: int = 1024  # offscreen framebuffer side, room for many fisheye faces
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not 1 <= self.n_cars <= len(CAR_COLORS):
             raise ValueError(f"n_cars must be in 1..{len(CAR_COLORS)}, got {self.n_cars}")
 
 
-def load_car_spec(rgba=CAR_COLORS[0]) -> mujoco.MjSpec:
+def load_car_spec(rgba: Sequence[float] = CAR_COLORS[0]) -> mujoco.MjSpec:
     """A fresh spec of the car model with its paint set to `rgba`."""
     spec = mujoco.MjSpec.from_file(str(paths.asset(names.CAR_MODEL_FILE)))
     spec.material(names.CAR_PAINT_MATERIAL).rgba = list(rgba)
@@ -166,14 +167,12 @@ class CarHandles:
 
 def car_handles(model: mujoco.MjModel, index: int) -> CarHandles:
     """Look up car `index`'s elements by name (raises KeyError naming what is missing)."""
-    name = lambda element: names.car_name(index, element)  # noqa: E731
+    name: Callable[[str], str] = lambda element: names.car_name(index, element)  # noqa: E731
     body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name(names.CAR_BODY))
     if body_id < 0:
         raise KeyError(f"scene has no car {index} (no body {name(names.CAR_BODY)!r})")
     joint_id = model.body_jntadr[body_id]
-    actuators = tuple(
-        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name(a)) for a in names.CAR_ACTUATORS
-    )
+    actuators = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name(a)) for a in names.CAR_ACTUATORS)
     subtree = {b for b in range(model.nbody) if _is_descendant(model, b, body_id)}
     geoms = frozenset(g for g in range(model.ngeom) if model.geom_bodyid[g] in subtree)
     return CarHandles(
@@ -204,7 +203,9 @@ def _is_descendant(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
     return False
 
 
-def set_car_pose(model, data, index: int, x: float, y: float, yaw: float, speed_mps: float = 0.0) -> None:
+def set_car_pose(
+    model: mujoco.MjModel, data: mujoco.MjData, index: int, x: float, y: float, yaw: float, speed_mps: float = 0.0
+) -> None:
     """Place car `index` on the floor at (x, y) facing `yaw`, rolling forward at `speed_mps`."""
     h = car_handles(model, index)
     rest_height = model.body_pos[h.body_id][2]
@@ -216,7 +217,7 @@ def set_car_pose(model, data, index: int, x: float, y: float, yaw: float, speed_
         data.qvel[model.jnt_dofadr[jid]] = speed_mps / DriveTrainConfig().wheel_radius_m
 
 
-def car_pose(data, handles: CarHandles) -> tuple[float, float, float]:
+def car_pose(data: mujoco.MjData, handles: CarHandles) -> tuple[float, float, float]:
     """World (x, y, yaw) of a car's chassis."""
     q = data.qpos[handles.qpos_adr : handles.qpos_adr + 7]
     w, qx, qy, qz = q[3:7]
@@ -224,7 +225,7 @@ def car_pose(data, handles: CarHandles) -> tuple[float, float, float]:
     return float(q[0]), float(q[1]), float(yaw)
 
 
-def car_forward_speed(data, handles: CarHandles) -> float:
+def car_forward_speed(data: mujoco.MjData, handles: CarHandles) -> float:
     """Chassis velocity along its heading (m/s, negative when reversing)."""
     _, _, yaw = car_pose(data, handles)
     vx, vy = data.qvel[handles.qvel_adr : handles.qvel_adr + 2]

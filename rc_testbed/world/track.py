@@ -15,12 +15,17 @@ Lanes: `LANE_INNER` (left of the centre line, d > 0) and `LANE_OUTER` (d < 0).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 LANE_INNER = 0
 LANE_OUTER = 1
 LANES = (LANE_INNER, LANE_OUTER)
+
+# One piece of the centre line: (kind, length, (point, direction (ux, uy) of a line or start angle of an arc)).
+_Segment = tuple[str, float, tuple[tuple[float, float], Any]]
 
 
 @dataclass(frozen=True)
@@ -35,7 +40,7 @@ class TrackConfig:
     dash_length_m: float = 0.6  # centre-line dash and gap length
     margin_m: float = 2.5  # off-track floor beyond the outer edge
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if min(self.straight_x_m, self.straight_y_m) < 0:
             raise ValueError("straight lengths must be >= 0")
         if self.corner_radius_m <= self.lane_width_m:
@@ -56,7 +61,7 @@ class TrackConfig:
         """Centre-line lap length."""
         return 2 * (self.straight_x_m + self.straight_y_m) + 2 * np.pi * self.corner_radius_m
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -67,7 +72,7 @@ def lane_center_offset(track: TrackConfig, lane: int) -> float:
     return 0.5 * track.lane_width_m if lane == LANE_INNER else -0.5 * track.lane_width_m
 
 
-def _segments(track: TrackConfig):
+def _segments(track: TrackConfig) -> list[_Segment]:
     """The 8 pieces of the centre line in driving order, as (kind, length, data).
 
     Straights carry (start point, direction); arcs carry (centre, start angle).
@@ -89,14 +94,16 @@ def _segments(track: TrackConfig):
     ]
 
 
-def centerline(track: TrackConfig, s, d=0.0):
+def centerline(
+    track: TrackConfig, s: npt.ArrayLike, d: npt.ArrayLike = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Point at arc length `s` (m) and lateral offset `d` (m).
 
     Returns (x, y, heading, curvature) arrays, where heading (rad) is the driving
     direction and curvature (1/m) is that of the offset path (1 / (R - d) in the
     corners, 0 on straights). `s` wraps around the lap.
     """
-    s = np.mod(np.asarray(s, dtype=float), track.length_m)
+    s = cast(np.ndarray, np.mod(np.asarray(s, dtype=float), track.length_m))
     d = np.broadcast_to(np.asarray(d, dtype=float), s.shape)
     x, y, heading, curvature = (np.zeros(s.shape) for _ in range(4))
     start = 0.0
@@ -123,7 +130,7 @@ def centerline(track: TrackConfig, s, d=0.0):
     return x, y, heading, curvature
 
 
-def project(track: TrackConfig, x, y):
+def project(track: TrackConfig, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Track coordinates (s, d) of world points (m): the nearest centre-line point.
 
     Exact: each of the nine pieces of the centre line (straights and quarter
@@ -157,45 +164,51 @@ def project(track: TrackConfig, x, y):
     return np.mod(best_s, track.length_m), best_d
 
 
-def track_coordinates(track: TrackConfig, x, y, yaw):
+def track_coordinates(
+    track: TrackConfig, x: npt.ArrayLike, y: npt.ArrayLike, yaw: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(s, d, heading_error, curvature) of poses; heading error in (-pi, pi]."""
     s, d = project(track, x, y)
     _, _, heading, curvature = centerline(track, s, d)
     return s, d, wrap_angle(np.asarray(yaw, dtype=float) - heading), curvature
 
 
-def wrap_angle(angle):
+def wrap_angle(angle: npt.ArrayLike) -> np.ndarray:
     """Wrap angles (rad) to (-pi, pi]."""
     angle = np.asarray(angle, dtype=float)
-    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
+    wrapped: np.ndarray = np.pi - np.mod(np.pi - angle, 2 * np.pi)
+    return wrapped
 
 
-def progress_delta(track: TrackConfig, s_prev, s_now):
+def progress_delta(track: TrackConfig, s_prev: npt.ArrayLike, s_now: npt.ArrayLike) -> np.ndarray:
     """Signed arc length travelled between two projections, safe across the lap wrap.
 
     Positive forward, negative backwards; assumes less than half a lap per call.
     """
     half = 0.5 * track.length_m
-    return np.mod(np.asarray(s_now) - np.asarray(s_prev) + half, track.length_m) - half
+    delta: np.ndarray = np.mod(np.asarray(s_now) - np.asarray(s_prev) + half, track.length_m) - half
+    return delta
 
 
-def gap_ahead(track: TrackConfig, s_from, s_to):
+def gap_ahead(track: TrackConfig, s_from: npt.ArrayLike, s_to: npt.ArrayLike) -> np.ndarray:
     """Arc length (m) from `s_from` forward to `s_to`, in [0, length)."""
-    return np.mod(np.asarray(s_to) - np.asarray(s_from), track.length_m)
+    gap: np.ndarray = np.mod(np.asarray(s_to) - np.asarray(s_from), track.length_m)
+    return gap
 
 
-def in_lane(track: TrackConfig, d, lane: int, car_half_width_m: float = 0.0):
+def in_lane(track: TrackConfig, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> np.ndarray:
     """True where a car centred at offset `d` lies wholly inside `lane`."""
     centre = lane_center_offset(track, lane)
     return np.abs(np.asarray(d) - centre) <= 0.5 * track.lane_width_m - car_half_width_m
 
 
-def on_track(track: TrackConfig, d, car_half_width_m: float = 0.0):
+def on_track(track: TrackConfig, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> np.ndarray:
     """True where a car centred at offset `d` has some part on the track surface."""
-    return np.abs(np.asarray(d)) <= track.half_width_m + car_half_width_m
+    on: np.ndarray = np.abs(np.asarray(d)) <= track.half_width_m + car_half_width_m
+    return on
 
 
-def segment_kind(track: TrackConfig, s):
+def segment_kind(track: TrackConfig, s: npt.ArrayLike) -> np.ndarray:
     """'straight' or 'corner' for arc lengths `s` (vectorised, returns an array of str)."""
     _, _, _, k = centerline(track, s)
     return np.where(k > 0, "corner", "straight")
@@ -231,7 +244,8 @@ def corner_entries(track: TrackConfig) -> np.ndarray:
 
 
 def _cumulative_starts(track: TrackConfig) -> list[float]:
-    starts, total = [], 0.0
+    starts: list[float] = []
+    total = 0.0
     for _, length, _ in _segments(track):
         starts.append(total)
         total += length

@@ -10,6 +10,7 @@ run unless domain randomisation asks otherwise).
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -30,15 +31,17 @@ def rasterize_track(
     track: TrackConfig,
     px_per_m: float = 40.0,
     seed: int = 0,
-    asphalt_rgb=ASPHALT_RGB,
-    carpet_rgb=CARPET_RGB,
+    asphalt_rgb: Iterable[float] = ASPHALT_RGB,
+    carpet_rgb: Iterable[float] = CARPET_RGB,
 ) -> np.ndarray:
     """RGB uint8 image (rows from +y at the top to -y, columns -x to +x) of the floor."""
     return _rasterize_cached(track, float(px_per_m), int(seed), tuple(asphalt_rgb), tuple(carpet_rgb)).copy()
 
 
 @functools.lru_cache(maxsize=8)
-def _rasterize_cached(track, px_per_m, seed, asphalt_rgb, carpet_rgb) -> np.ndarray:
+def _rasterize_cached(
+    track: TrackConfig, px_per_m: float, seed: int, asphalt_rgb: tuple[float, ...], carpet_rgb: tuple[float, ...]
+) -> np.ndarray:
     half_x, half_y = floor_extent_m(track)
     width, height = int(round(2 * half_x * px_per_m)), int(round(2 * half_y * px_per_m))
     # Pixel centres in world coordinates; row 0 is the +y edge (image convention).
@@ -51,7 +54,7 @@ def _rasterize_cached(track, px_per_m, seed, asphalt_rgb, carpet_rgb) -> np.ndar
     rng = np.random.default_rng(seed)
     # Fine grain plus slow blotches: texture the network can use to sense motion.
     grain = rng.normal(0.0, 0.035, size=(height, width))
-    blotch = rng.normal(0.0, 1.0, size=(height // 16 + 2, width // 16 + 2))
+    blotch: np.ndarray = rng.normal(0.0, 1.0, size=(height // 16 + 2, width // 16 + 2))
     blotch = np.kron(blotch, np.ones((16, 16)))[:height, :width] * 0.02
     shade = (grain + blotch)[..., None]
 

@@ -18,11 +18,25 @@ evaluations are skipped when their results exist).
 from __future__ import annotations
 
 import json
+import logging
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
+from rc_testbed.collect.dagger import DaggerConfig, dagger_round
+from rc_testbed.collect.episode import CollectConfig
+from rc_testbed.collect.runner import collect, composition
+from rc_testbed.config import to_dict
+from rc_testbed.data import open_dataset
+from rc_testbed.data.writer import config_differences
+from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
+from rc_testbed.errors import ConfigError
+from rc_testbed.paths import SHIPPED_POLICY
+from rc_testbed.policy.config import TrainConfig
+from rc_testbed.policy.train import train
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -57,17 +71,11 @@ class DemoConfig:
         return asdict(self)
 
 
-def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
-    from rc_testbed.collect.dagger import DaggerConfig, dagger_round
-    from rc_testbed.collect.runner import collect, composition
-    from rc_testbed.data import open_dataset
-    from rc_testbed.deploy.evaluate import evaluate
-    from rc_testbed.paths import SHIPPED_POLICY
-    from rc_testbed.policy.config import TrainConfig
-    from rc_testbed.policy.train import train
+def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Path:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    _check_resume(out / "demo_config.json", config)
     write_json_atomic(out / "demo_config.json", config.to_dict())
     timings = {}
 
@@ -81,23 +89,35 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     log(f"[2/5] training the 3D-CNN for {config.epochs} epochs")
     run = out / "cnn3d"
     train_config = replace(TrainConfig(), epochs=config.epochs, seed=config.seed)
-    metrics = {"cnn3d": train(train_config, out / "dataset", run, device=config.device,
-                              resume=(run / "checkpoint.pt").exists())}
+    metrics = {
+        "cnn3d": train(
+            train_config, out / "dataset", run, device=config.device, resume=(run / "checkpoint.pt").exists()
+        )
+    }
     timings["train_s"] = time.perf_counter() - start
 
     start = time.perf_counter()
     policies = {"cnn3d": run}
     for r in range(1, config.dagger_rounds + 1):
-        log(f"[3/5] DAgger round {r}: {config.dagger_episodes} episodes driven by {run / 'best.pt'}, "
-            f"then {config.dagger_epochs} fine-tuning epochs")
-        dagger = DaggerConfig(learner=str(run / "best.pt"), round=r, episodes=config.dagger_episodes,
-                              beta=config.dagger_beta, episode_seconds=config.dagger_episode_seconds)
+        log(
+            f"[3/5] DAgger round {r}: {config.dagger_episodes} episodes driven by {run / 'best.pt'}, "
+            f"then {config.dagger_epochs} fine-tuning epochs"
+        )
+        dagger = DaggerConfig(
+            learner=str(run / "best.pt"),
+            round=r,
+            episodes=config.dagger_episodes,
+            beta=config.dagger_beta,
+            episode_seconds=config.dagger_episode_seconds,
+        )
         dagger_round(out / "dataset", dagger, workers=config.workers, progress=True)
         tuned = out / f"cnn3d_dagger{r}"
-        tune_config = replace(train_config, epochs=config.dagger_epochs, lr=config.dagger_lr,
-                              init_from=str(run / "best.pt"))
-        metrics[tuned.name] = train(tune_config, out / "dataset", tuned, device=config.device,
-                                    resume=(tuned / "checkpoint.pt").exists())
+        tune_config = replace(
+            train_config, epochs=config.dagger_epochs, lr=config.dagger_lr, init_from=str(run / "best.pt")
+        )
+        metrics[tuned.name] = train(
+            tune_config, out / "dataset", tuned, device=config.device, resume=(tuned / "checkpoint.pt").exists()
+        )
         run = policies[f"cnn3d_dagger{r}"] = tuned
     timings["dagger_s"] = time.perf_counter() - start
     shares = composition(open_dataset(out / "dataset", load_images=False))
@@ -111,10 +131,11 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
         for name, policy in [*policies.items(), ("expert", "expert")]:
             folder = out / f"eval_{task}_{name}"
             log(f"[4/5] evaluating {name} on {task}: {config.trials} trials")
-            if (folder / "results.json").exists():
-                evaluations[(task, name)] = json.loads((folder / "results.json").read_text())
-                continue
             eval_config = demo_eval_config(config, task, video=name == final)
+            stored = _finished_evaluation(folder, eval_config)
+            if stored is not None:
+                evaluations[(task, name)] = stored
+                continue
             evaluations[(task, name)] = evaluate(str(policy), eval_config, folder, progress=True)
     timings["evaluate_s"] = time.perf_counter() - start
 
@@ -123,19 +144,51 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=print) -> Path:
     return report
 
 
+def _check_resume(path: Path, config: DemoConfig) -> None:
+    """A demo folder resumes only with the settings that made it; the error names the keys that differ."""
+    if not path.exists():
+        return
+    try:
+        stored = json.loads(path.read_text())
+    except ValueError:
+        return  # unreadable: written atomically, so only a hand edit; the run writes it again
+    changed = config_differences(stored, to_dict(config))
+    if changed:
+        listing = "; ".join(
+            f"{key}: {stored.get(key)!r} there, {getattr(config, key, None)!r} asked" for key in changed
+        )
+        raise ConfigError(
+            f"{path.parent} holds a demo made with other settings ({listing}); "
+            "resume it with those, or give another --out"
+        )
+
+
+def _finished_evaluation(folder: Path, eval_config) -> dict | None:
+    """The stored results of an evaluation made with `eval_config`, else None (it runs again)."""
+    path = folder / "results.json"
+    if not path.exists():
+        return None
+    stored = json.loads(path.read_text())
+    return stored if stored.get("config") == to_dict(eval_config) else None
+
+
 def demo_collect_config(config: DemoConfig):
     """The demo's collection: the library's defaults (the paper car's interface, randomisation on)."""
-    from rc_testbed.collect.episode import CollectConfig
 
     return CollectConfig(episodes=config.episodes, episode_seconds=config.episode_seconds, seed=config.seed)
 
 
 def demo_eval_config(config: DemoConfig, task: str, video: bool = False):
     """One of the demo's evaluations: the library's defaults (the paper car's interface)."""
-    from rc_testbed.deploy.evaluate import EvalConfig
 
-    return EvalConfig(task=task, trials=config.trials, seed=config.seed, video_trial=0 if video else None,
-                      device="cpu", workers=config.workers)
+    return EvalConfig(
+        task=task,
+        trials=config.trials,
+        seed=config.seed,
+        video_trial=0 if video else None,
+        device="cpu",
+        workers=config.workers,
+    )
 
 
 def _table1_row(name: str, metrics: dict) -> str:
@@ -150,7 +203,6 @@ def _table1_row(name: str, metrics: dict) -> str:
 
 
 def _report(config, shares, metrics, evaluations, timings) -> str:
-    from rc_testbed.deploy.evaluate import markdown_table
 
     total = sum(timings.values())
     lines = [
@@ -196,6 +248,9 @@ def _report(config, shares, metrics, evaluations, timings) -> str:
         if video:
             lines += [f"Video of trial 0 (fisheye | chase): [{folder}/{video}]({folder}/{video})", ""]
         timing = result["timing"]
-        lines += [f"Control rate {timing['control_rate_sim_hz']:.1f} Hz (sim), real-time factor "
-                  f"{timing['real_time_factor']:.2f}, policy latency p50 {timing['policy_latency_ms']['p50']:.1f} ms.", ""]
+        lines += [
+            f"Control rate {timing['control_rate_sim_hz']:.1f} Hz (sim), real-time factor "
+            f"{timing['real_time_factor']:.2f}, policy latency p50 {timing['policy_latency_ms']['p50']:.1f} ms.",
+            "",
+        ]
     return "\n".join(lines)
