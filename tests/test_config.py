@@ -15,7 +15,7 @@ from rc_testbed.deploy.evaluate import EvalConfig
 from rc_testbed.deploy.robustness import RobustnessConfig
 from rc_testbed.dqn import DQNConfig
 from rc_testbed.errors import ConfigError
-from rc_testbed.pipeline.demo import DemoConfig
+from rc_testbed.pipeline.demo import DemoConfig, DemoDagger, DemoEvaluation
 from rc_testbed.policy.config import PolicyConfig, TrainConfig, preset
 
 CONFIGS = [
@@ -26,7 +26,7 @@ CONFIGS = [
     EvalConfig(task="lane_keep", latency_ms=60.0),
     RobustnessConfig(),
     DaggerConfig(learner="run/best.pt", round=2),
-    DemoConfig(tasks=("lane_keep",)),
+    DemoConfig(evaluation=DemoEvaluation(tasks=("lane_keep",)), dagger=DemoDagger(rounds=2)),
 ]
 
 

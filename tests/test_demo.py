@@ -7,7 +7,7 @@ import pytest
 from rc_testbed.data.episodes import dagger_episode_index
 from rc_testbed.deploy.evaluate import EvalConfig, evaluate
 from rc_testbed.paths import SHIPPED_POLICY
-from rc_testbed.pipeline.demo import DemoConfig, run_demo
+from rc_testbed.pipeline.demo import DemoConfig, DemoDagger, DemoEvaluation, run_demo
 from rc_testbed.policy.checkpoint import load_checkpoint
 from rc_testbed.policy.config import PolicyConfig, TrainConfig
 
@@ -16,12 +16,8 @@ TINY = DemoConfig(
     episode_seconds=2.0,
     workers=1,
     epochs=1,
-    dagger_rounds=1,
-    dagger_episodes=2,
-    dagger_episode_seconds=2.0,
-    dagger_epochs=1,
-    trials=1,
-    tasks=("overtake_straight",),
+    dagger=DemoDagger(rounds=1, episodes=2, episode_seconds=2.0, epochs=1),
+    evaluation=DemoEvaluation(trials=1, tasks=("overtake_straight",)),
 )
 
 
@@ -77,7 +73,8 @@ def test_a_demo_folder_made_with_other_settings_is_refused_naming_the_keys(tmp_p
 
     from rc_testbed.errors import ConfigError
 
-    (tmp_path / "demo_config.json").write_text(json.dumps(dataclasses.replace(TINY, trials=7).to_dict()))
-    with pytest.raises(ConfigError, match=r"other settings \(trials: 7 there, 1 asked\)"):
-        run_demo(tmp_path, dataclasses.replace(TINY, trials=1))
+    made = dataclasses.replace(TINY, evaluation=dataclasses.replace(TINY.evaluation, trials=7))
+    (tmp_path / "demo_config.json").write_text(json.dumps(made.to_dict()))
+    with pytest.raises(ConfigError, match=r"other settings \(evaluation.trials: 7 there, 1 asked\)"):
+        run_demo(tmp_path, TINY)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo_config.json"]  # nothing started

@@ -13,10 +13,10 @@ def register(subparsers) -> None:
     p.add_argument("--episode-seconds", type=float, default=d.episode_seconds)
     p.add_argument("--workers", type=int, default=d.workers)
     p.add_argument("--epochs", type=int, default=d.epochs, help="behavioural-cloning epochs")
-    p.add_argument("--dagger-rounds", type=int, default=d.dagger_rounds, help="0: behavioural cloning only")
-    p.add_argument("--dagger-episodes", type=int, default=d.dagger_episodes, help="episodes per DAgger round")
-    p.add_argument("--dagger-epochs", type=int, default=d.dagger_epochs, help="fine-tuning epochs per round")
-    p.add_argument("--trials", type=int, default=d.trials, help="closed-loop trials per task and policy")
+    p.add_argument("--dagger-rounds", type=int, default=d.dagger.rounds, help="0: behavioural cloning only")
+    p.add_argument("--dagger-episodes", type=int, default=d.dagger.episodes, help="episodes per DAgger round")
+    p.add_argument("--dagger-epochs", type=int, default=d.dagger.epochs, help="fine-tuning epochs per round")
+    p.add_argument("--trials", type=int, default=d.evaluation.trials, help="closed-loop trials per task and policy")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--device", default=d.device, choices=["auto", "cpu", "cuda"])
     p.set_defaults(func=_main)
@@ -38,17 +38,19 @@ def _main(args) -> int:
     validate.seed("--seed", args.seed, 99, " (it is the collection's base seed too)")
     validate.device("--device", args.device)
     validate.output_dir("--out", args.out)
-    from rc_testbed.pipeline.demo import DemoConfig, run_demo
+    import dataclasses
+
+    from rc_testbed.pipeline.demo import DemoConfig, DemoDagger, DemoEvaluation, run_demo
 
     config = DemoConfig(
         episodes=args.episodes,
         episode_seconds=args.episode_seconds,
         workers=args.workers,
         epochs=args.epochs,
-        dagger_rounds=args.dagger_rounds,
-        dagger_episodes=args.dagger_episodes,
-        dagger_epochs=args.dagger_epochs,
-        trials=args.trials,
+        dagger=dataclasses.replace(
+            DemoDagger(), rounds=args.dagger_rounds, episodes=args.dagger_episodes, epochs=args.dagger_epochs
+        ),
+        evaluation=dataclasses.replace(DemoEvaluation(), trials=args.trials),
         seed=args.seed,
         device=args.device,
     )

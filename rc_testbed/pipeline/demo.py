@@ -20,8 +20,9 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.collect.dagger import DaggerConfig, dagger_round
@@ -40,6 +41,30 @@ logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
+class DemoDagger:
+    """The demo's DAgger rounds: the learner drives, the expert labels, then fine-tuning on the aggregate."""
+
+    rounds: int = 1  # 0: behavioural cloning only
+    episodes: int = 40
+    episode_seconds: float = 8.0  # the approach, the pass, a few seconds of laps
+    beta: float = 0.3
+    # Two, not three: under the vehicle interface a fresh run with three took 15.8 min (DAgger step 355 s).
+    epochs: int = 2  # fine-tuning epochs on the aggregate, per round
+    lr: float = 5e-4
+
+
+@dataclass(frozen=True)
+class DemoEvaluation:
+    """The demo's closed-loop table: every policy it made, the expert, the shipped network, same seeds."""
+
+    trials: int = 10
+    tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner", "lane_keep")
+    # Also evaluate the shipped 3D-CNN (assets/policies), made by four DAgger rounds
+    # of this pipeline (tools/train_shipped_policy.sh), on the same seeds.
+    include_shipped: bool = True
+
+
+@dataclass(frozen=True)
 class DemoConfig:
     """Sized to finish well inside 15 minutes on a 2-core CPU machine (about 25 min of driving).
 
@@ -48,27 +73,17 @@ class DemoConfig:
     DAgger round that follows (it drives itself into more states to label).
     """
 
-    episodes: int = 80
+    episodes: int = 80  # collected episodes
     episode_seconds: float = 20.0
-    workers: int = 2
-    epochs: int = 4
-    dagger_rounds: int = 1  # 0: behavioural cloning only
-    dagger_episodes: int = 40
-    dagger_episode_seconds: float = 8.0  # the approach, the pass, a few seconds of laps
-    dagger_beta: float = 0.3
-    # Two, not three: under the vehicle interface a fresh run with three took 15.8 min (DAgger step 355 s).
-    dagger_epochs: int = 2  # fine-tuning epochs on the aggregate, per round
-    dagger_lr: float = 5e-4
-    trials: int = 10
-    # Also evaluate the shipped 3D-CNN (assets/policies), made by four DAgger rounds
-    # of this pipeline (tools/train_shipped_policy.sh), on the same seeds.
-    evaluate_shipped: bool = True
-    tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner", "lane_keep")
+    workers: int = 2  # processes for collection, DAgger and evaluation
+    epochs: int = 4  # behavioural-cloning epochs
+    dagger: DemoDagger = DemoDagger()
+    evaluation: DemoEvaluation = DemoEvaluation()
     seed: int = 0
     device: str = "auto"
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return to_dict(self)
 
 
 def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Path:
@@ -98,22 +113,22 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Pat
 
     start = time.perf_counter()
     policies = {"cnn3d": run}
-    for r in range(1, config.dagger_rounds + 1):
+    for r in range(1, config.dagger.rounds + 1):
         log(
-            f"[3/5] DAgger round {r}: {config.dagger_episodes} episodes driven by {run / 'best.pt'}, "
-            f"then {config.dagger_epochs} fine-tuning epochs"
+            f"[3/5] DAgger round {r}: {config.dagger.episodes} episodes driven by {run / 'best.pt'}, "
+            f"then {config.dagger.epochs} fine-tuning epochs"
         )
         dagger = DaggerConfig(
             learner=str(run / "best.pt"),
             round=r,
-            episodes=config.dagger_episodes,
-            beta=config.dagger_beta,
-            episode_seconds=config.dagger_episode_seconds,
+            episodes=config.dagger.episodes,
+            beta=config.dagger.beta,
+            episode_seconds=config.dagger.episode_seconds,
         )
         dagger_round(out / "dataset", dagger, workers=config.workers, progress=True)
         tuned = out / f"cnn3d_dagger{r}"
         tune_config = replace(
-            train_config, epochs=config.dagger_epochs, lr=config.dagger_lr, init_from=str(run / "best.pt")
+            train_config, epochs=config.dagger.epochs, lr=config.dagger.lr, init_from=str(run / "best.pt")
         )
         metrics[tuned.name] = train(
             tune_config, out / "dataset", tuned, device=config.device, resume=(tuned / "checkpoint.pt").exists()
@@ -125,12 +140,12 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Pat
     start = time.perf_counter()
     evaluations = {}
     final = run.name
-    if config.evaluate_shipped and SHIPPED_POLICY.is_file():
+    if config.evaluation.include_shipped and SHIPPED_POLICY.is_file():
         policies["shipped"] = SHIPPED_POLICY
-    for task in config.tasks:
+    for task in config.evaluation.tasks:
         for name, policy in [*policies.items(), ("expert", "expert")]:
             folder = out / f"eval_{task}_{name}"
-            log(f"[4/5] evaluating {name} on {task}: {config.trials} trials")
+            log(f"[4/5] evaluating {name} on {task}: {config.evaluation.trials} trials")
             eval_config = demo_eval_config(config, task, video=name == final)
             stored = _finished_evaluation(folder, eval_config)
             if stored is not None:
@@ -152,15 +167,21 @@ def _check_resume(path: Path, config: DemoConfig) -> None:
         stored = json.loads(path.read_text())
     except ValueError:
         return  # unreadable: written atomically, so only a hand edit; the run writes it again
-    changed = config_differences(stored, to_dict(config))
+    asked = to_dict(config)
+    changed = config_differences(stored, asked)
     if changed:
-        listing = "; ".join(
-            f"{key}: {stored.get(key)!r} there, {getattr(config, key, None)!r} asked" for key in changed
-        )
+        listing = "; ".join(f"{key}: {_at(stored, key)!r} there, {_at(asked, key)!r} asked" for key in changed)
         raise ConfigError(
             f"{path.parent} holds a demo made with other settings ({listing}); "
             "resume it with those, or give another --out"
         )
+
+
+def _at(table: dict[str, Any], dotted: str) -> Any:
+    value: Any = table
+    for part in dotted.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
 
 
 def _finished_evaluation(folder: Path, eval_config) -> dict | None:
@@ -183,7 +204,7 @@ def demo_eval_config(config: DemoConfig, task: str, video: bool = False):
 
     return EvalConfig(
         task=task,
-        trials=config.trials,
+        trials=config.evaluation.trials,
         seed=config.seed,
         video_trial=0 if video else None,
         device="cpu",
