@@ -7,21 +7,11 @@ GPU, so `backend_info()` says which one you got and `rc-testbed doctor` prints i
 `import rc_testbed` also defaults LP_NUM_THREADS to 0 (llvmpipe rasterises on the
 calling thread: faster for this project's small frames; rc_testbed/__init__.py).
 
-Render quality, measured on the project's 2-core machine (Mesa 22.3 llvmpipe,
-MuJoCo 4.0.1, other jobs sharing the CPUs, so +-30 %), frames/s at 160x160, via
-rc_testbed.bench.fisheye; "quality" = shadows + reflections + 4x MSAA:
-
-    scene (quality)            pinhole   fisheye 1 mount   fisheye 2 mounts
-    demo scene ("fast")          787          243               140
-    demo scene ("quality")        12.4          1.3               0.9
-    world scene ("fast")         104           31                16
-    world scene ("quality")       43           19                10
-
-Shadows are the big cost on llvmpipe (the demo scene has a shadow-casting
-light and a reflective floor: 60x slower pinhole, 190x slower fisheye, since
-every cube face redoes the shadow and reflection passes); the world scene's sun
-casts no shadow, so its "quality" row only pays for MSAA. On a GPU (not measured here)
-frames should take well under a millisecond (NOTES.md section 2).
+Render quality presets: "fast" (the default) turns shadows, reflections and
+multisampling down, because on llvmpipe shadows and reflections dominate the cost
+(every cube face of a fisheye redoes those passes); "quality" restores them for
+GPUs. What each costs is measured by `rc-testbed bench --only fisheye`; the README's
+"Measured figures" and design notes give the numbers.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ item chosen by `item_for_episode(plan, i)`, a deterministic interleaving that
 keeps the recorded composition close to the weights at any episode count (so a
 small demo dataset has the same mix as a large one).
 
-The `paper` plan mirrors OP-CAS (NOTES.md section 1): half of the data is
+The `paper` plan mirrors the OP-CAS paper's data: half of it is
 overtaking demonstrations (a stationary car on straights and in corners, then a
 moving car slightly slower than the overtaking one), a quarter is recovery
 ("lane-keep assist") driving, the rest normal laps. Solo and two-car sessions

@@ -4,8 +4,7 @@
     policy.reset()                         # at every episode start
     steering, throttle = policy.act(frame) # frame: uint8 (160, 160, 3), once per dataset frame
 
-Latency: about 1.3 ms (2D-CNN), 2.5 ms (LRCN), 4 ms (3D-CNN) per `act` on one
-CPU thread for the default preset (`rc-testbed bench --only training`).
+`rc-testbed bench --only training` measures the latency of `act` per network.
 
 `act` must be called once per dataset frame period (25 Hz in the paper's data),
 because `frame_stride` counts dataset frames. At the first call after `reset` the
