@@ -143,3 +143,71 @@ def test_quiet_and_verbose_set_one_logging_level_for_every_command(tmp_path, cap
     assert logging.getLogger("rc_testbed").level == logging.DEBUG
     with pytest.raises(SystemExit):
         main(["tasks", "-q", "-v"])  # argparse refuses both at once
+
+
+@pytest.mark.parametrize(
+    ("argv", "config", "pairs"),
+    [
+        (
+            ["train", "--data", "D", "--arch", "cnn3d", "--out", "R"],
+            TrainConfig(),
+            {"epochs": "epochs", "seed": "seed", "batch_size": "batch_size", "label_lead_frames": "label_lead_frames"},
+        ),
+        (
+            ["evaluate", "--policy", "expert", "--out", "E"],
+            EvalConfig(task="overtake_straight"),
+            {
+                "task": "task",
+                "seed": "seed",
+                "trial_seconds": "trial_seconds",
+                "workers": "workers",
+                "device": "device",
+                "profile": "interface",
+            },
+        ),
+        (
+            ["dagger", "--data", "D", "--policy", "P", "--round", "1"],
+            DaggerConfig(learner="P"),
+            {
+                "episodes": "episodes",
+                "beta": "beta",
+                "plan": "plan",
+                "episode_seconds": "episode_seconds",
+                "profile": "interface",
+                "latency_ms": "latency_ms",
+            },
+        ),
+        (
+            ["dqn", "train", "--out", "Q"],
+            DQNConfig(),
+            {"frames": "frames", "seed": "seed", "envs": "n_envs"},
+        ),
+    ],
+    ids=["train", "evaluate", "dagger", "dqn-train"],
+)
+def test_each_commands_flag_defaults_are_its_configs(argv, config, pairs):
+    args = build_parser().parse_args(argv)
+    for dest, field in pairs.items():
+        assert getattr(args, dest) == getattr(config, field), (argv[0], dest)
+    assert args.trials is None if argv[0] == "evaluate" else True  # None: the config's 20 (10 for --quick)
+    if argv[0] == "dqn":
+        assert tuple(args.hidden) == config.hidden
+
+
+def test_the_demos_flag_defaults_are_democonfigs():
+    args = build_parser().parse_args(["demo"])
+    d = DemoConfig()
+    assert (args.episodes, args.episode_seconds, args.workers, args.epochs, args.seed, args.device) == (
+        d.episodes,
+        d.episode_seconds,
+        d.workers,
+        d.epochs,
+        d.seed,
+        d.device,
+    )
+    assert (args.dagger_rounds, args.dagger_episodes, args.dagger_epochs, args.trials) == (
+        d.dagger.rounds,
+        d.dagger.episodes,
+        d.dagger.epochs,
+        d.evaluation.trials,
+    )
