@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -80,24 +81,38 @@ def read_episode(path: StrPath) -> dict[str, Any]:
     if it is damaged or off-schema.
     """
     path = Path(path)
+    with _episode_file(path) as (f, attrs):
+        cars = [
+            {name: _read_checked(ds) for name, ds in _car_datasets(f, c).items()} for c in range(int(attrs["num_cars"]))
+        ]
+        state = {col.name: _read_checked(_dataset(f, f"state/{col.name}", col)) for col in schema.STATE_COLUMNS}
+    return {"cars": cars, "state": state, "attrs": attrs}
+
+
+@contextmanager
+def _episode_file(path: Path) -> Iterator[tuple[h5py.File, dict[str, Any]]]:
+    """An episode file opened for reading, its attributes decoded and its version checked.
+
+    Any failure inside the block (a missing column, a bad checksum, HDF5's own errors)
+    becomes one DatasetError that names the file and says how to fix it.
+    """
     try:
         with h5py.File(path, "r") as f:
             attrs = _decode_attrs(f.attrs)
             _check_version(path, attrs)
-            cars = []
-            for c in range(int(attrs["num_cars"])):
-                g = schema.car_group(c)
-                cars.append(
-                    {col.name: _read_checked(_dataset(f, f"{g}/{col.name}", col)) for col in schema.CAR_COLUMNS}
-                )
-            state = {col.name: _read_checked(_dataset(f, f"state/{col.name}", col)) for col in schema.STATE_COLUMNS}
+            yield f, attrs
     except schema.ChecksumMismatch as err:
         raise _wrap(path, err) from err
     except DatasetError:
         raise
     except (OSError, KeyError, ValueError, RuntimeError) as err:
         raise _wrap(path, err) from err
-    return {"cars": cars, "state": state, "attrs": attrs}
+
+
+def _car_datasets(f: h5py.File, car: int) -> dict[str, h5py.Dataset]:
+    """Every column of one car, checked for presence and dtype (not read yet)."""
+    group = schema.car_group(car)
+    return {col.name: _dataset(f, f"{group}/{col.name}", col) for col in schema.CAR_COLUMNS}
 
 
 def _check_version(path: Path, attrs: dict[str, Any]) -> None:
@@ -216,26 +231,16 @@ def open_dataset(
     layout: list[tuple[Path, int, int, tuple[int, ...]]] = []  # (path, car, n_frames, image HxW) for the image pass
     for e in chosen:
         path = episode_path(root, e)
-        try:
-            with h5py.File(path, "r") as f:
-                attrs = _decode_attrs(f.attrs)
-                _check_version(path, attrs)
-                episode_attrs[e] = attrs
-                for c in range(int(attrs["num_cars"])):
-                    g = schema.car_group(c)
-                    cols = {col.name: _dataset(f, f"{g}/{col.name}", col) for col in schema.CAR_COLUMNS}
-                    t = cols["steering"].shape[0]
-                    for n in small_names:
-                        parts[n].append(_read_checked(cols[n]))
-                    parts["episode_id"].append(np.full(t, e, dtype=np.int32))
-                    parts["car"].append(np.full(t, c, dtype=np.int8))
-                    layout.append((path, c, t, tuple(cols["images"].shape[1:3])))
-        except schema.ChecksumMismatch as err:
-            raise _wrap(path, err) from err
-        except DatasetError:
-            raise
-        except (OSError, KeyError, ValueError, RuntimeError) as err:
-            raise _wrap(path, err) from err
+        with _episode_file(path) as (f, attrs):
+            episode_attrs[e] = attrs
+            for c in range(int(attrs["num_cars"])):
+                cols = _car_datasets(f, c)
+                t = cols["steering"].shape[0]
+                for n in small_names:
+                    parts[n].append(_read_checked(cols[n]))
+                parts["episode_id"].append(np.full(t, e, dtype=np.int32))
+                parts["car"].append(np.full(t, c, dtype=np.int8))
+                layout.append((path, c, t, tuple(cols["images"].shape[1:3])))
 
     flat = {n: np.concatenate(v) for n, v in parts.items()}
     images = _load_images(layout, size, crop) if load_images else None
@@ -275,18 +280,15 @@ def _load_images(
     out = np.empty((total, h, w, 3), dtype=np.uint8)
     pos = 0
     for path, c, t, _ in layout:
-        try:
-            with h5py.File(path, "r") as f:
-                ds = f[f"{schema.car_group(c)}/images"]
-                expected = _stored_digest(ds)
-                digest = hashlib.sha256()
-                for s in range(0, t, _READ_BLOCK):
-                    block = ds[s : min(s + _READ_BLOCK, t)]
-                    digest.update(np.ascontiguousarray(block).tobytes())
-                    out[pos + s : pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
-                if expected is not None and digest.hexdigest() != expected:
-                    raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")
-        except (OSError, KeyError, ValueError, RuntimeError) as err:
-            raise _wrap(path, err) from err
+        with _episode_file(path) as (f, _):
+            ds = f[f"{schema.car_group(c)}/images"]
+            expected = _stored_digest(ds)
+            digest = hashlib.sha256()
+            for s in range(0, t, _READ_BLOCK):
+                block = ds[s : min(s + _READ_BLOCK, t)]
+                digest.update(np.ascontiguousarray(block).tobytes())
+                out[pos + s : pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
+            if expected is not None and digest.hexdigest() != expected:
+                raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")
         pos += t
     return out
