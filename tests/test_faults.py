@@ -323,3 +323,52 @@ def test_old_schema_version_1_datasets_still_read_and_verify_says_they_have_no_c
     assert len(open_dataset(data).labels) == 2 * 2 * 20
     assert main(["verify", str(data)]) == 0
     assert "2 of them schema version 1, without checksums" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("seed", [17])
+def test_sigkill_during_a_dagger_round_keeps_its_finished_episodes_and_a_rerun_finishes(tmp_path, seed):
+    import torch
+
+    from rc_testbed.data.episodes import dagger_episode_index
+    from rc_testbed.policy.checkpoint import save_checkpoint
+    from rc_testbed.policy.config import PolicyConfig
+    from rc_testbed.policy.models import build
+
+    out = tmp_path / "ds"
+    collected = _run([*COLLECT[:2], "2", *COLLECT[3:], "--out", str(out)])
+    assert collected.returncode == 0, collected.stderr
+    torch.manual_seed(0)
+    learner = tmp_path / "learner.pt"
+    save_checkpoint(learner, build(PolicyConfig(arch="cnn3d")), epoch=1)  # untrained: a poor driver
+    dagger = [
+        "dagger",
+        "--data",
+        str(out),
+        "--policy",
+        str(learner),
+        "--round",
+        "1",
+        "--episodes",
+        "4",
+        "--episode-seconds",
+        "1.2",
+        "--workers",
+        "2",
+        "--no-progress",
+    ]
+    process = _start(dagger)
+    _wait_for(lambda: len(_children(process.pid)) >= 2, 120, "the workers")
+    workers = _children(process.pid)
+    time.sleep(random.Random(seed).uniform(0.5, 4.0))
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    _wait_for(lambda: not any(_alive(w) for w in workers), 20, "the orphaned workers to end")
+    assert "Traceback" not in process.stderr.read()
+    for index in finished_episodes(out):
+        read_episode(out / "episodes" / f"episode_{index:06d}.h5")
+    rerun = _run(dagger)
+    assert rerun.returncode == 0, rerun.stderr
+    assert finished_episodes(out) == {0, 1} | {dagger_episode_index(1, k) for k in range(4)}
+    _no_temporaries(out)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Rebuild the shipped 3D-CNN (assets/policies/cnn3d_dagger.pt) from nothing, with
 # this project's own commands: the demo's collection, behavioural cloning, then
-# four DAgger rounds, each followed by fine-tuning on the aggregate. Everything runs
+# three DAgger rounds, each followed by fine-tuning on the aggregate. Everything runs
 # under the defaults, which are the real car's: every car drives through the paper
 # car's vehicle interface (about 38 ms from the frame to the wheels, a slew-limited
 # servo, a hobby ESC) with domain randomisation on, so the DAgger rounds label the
@@ -36,7 +36,10 @@ $RC collect --out "$DS" --plan "$PLAN" --episodes 80 --episode-seconds 20 --work
 $RC train --data "$DS" --arch cnn3d --out "$W/bc" --epochs 8 --label-lead-frames "$LEAD" --resume
 prev=$W/bc/best.pt
 # round  episodes  seconds  plan             fine-tuning epochs
-rounds=("1 40 12 overtake 4" "2 60 5 overtake 3" "3 60 5 overtake 3" "4 60 5 overtake_corner 3")
+rounds=("1 40 12 overtake 4" "2 60 5 overtake 3" "3 60 5 overtake_corner 3")
+# The 2026-12-15 network (DEMO_NOISE=0) had a third overtake round before the corner round:
+# "3 60 5 overtake 3" "4 60 5 overtake_corner 3". On noisy demonstrations the rebuild keeps
+# three rounds, so that it fits in one working session on this 2-core CPU.
 for spec in "${rounds[@]}"; do
   read -r round episodes seconds plan epochs <<<"$spec"
   $RC dagger --data "$DS" --policy "$prev" --round "$round" --episodes "$episodes" \
