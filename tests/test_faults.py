@@ -372,3 +372,18 @@ def test_sigkill_during_a_dagger_round_keeps_its_finished_episodes_and_a_rerun_f
     assert rerun.returncode == 0, rerun.stderr
     assert finished_episodes(out) == {0, 1} | {dagger_episode_index(1, k) for k in range(4)}
     _no_temporaries(out)
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_asking_collect_for_more_episodes_grows_the_dataset_and_keeps_what_was_there(tmp_path):
+    out = tmp_path / "ds"
+    first = _run([*COLLECT[:2], "2", *COLLECT[3:], "--out", str(out)])
+    assert first.returncode == 0, first.stderr
+    kept = {i: (out / "episodes" / f"episode_{i:06d}.h5").stat().st_mtime_ns for i in (0, 1)}
+    grown = _run([*COLLECT, "--out", str(out)])
+    assert grown.returncode == 0, grown.stderr
+    assert finished_episodes(out) == {0, 1, 2}
+    assert json.loads((out / "dataset.json").read_text())["config"]["episodes"] == 3
+    for index, mtime in kept.items():  # recorded once, never again
+        assert (out / "episodes" / f"episode_{index:06d}.h5").stat().st_mtime_ns == mtime
