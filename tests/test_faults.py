@@ -94,6 +94,18 @@ def _assert_one_line_error(stderr: str, command: str, *needles: str) -> str:
     return lines[0]
 
 
+def _sigkill_parent_while_workers_record(process: subprocess.Popen, seed: int) -> None:
+    """SIGKILL a command at a seeded moment once its two workers run; assert they end quietly."""
+    _wait_for(lambda: len(_children(process.pid)) >= 2, 120, "the workers")
+    workers = _children(process.pid)
+    time.sleep(random.Random(seed).uniform(0.5, 4.0))
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    _wait_for(lambda: not any(_alive(w) for w in workers), 20, "the orphaned workers to end")
+    # Anything the workers print after the parent died would land here: no BrokenPipe tracebacks.
+    assert "Traceback" not in process.stderr.read()
+
+
 def _no_temporaries(folder: Path) -> None:
     leftovers = [p for p in folder.rglob(".tmp-*")]
     assert not leftovers, leftovers
@@ -104,16 +116,7 @@ def _no_temporaries(folder: Path) -> None:
 @pytest.mark.parametrize("seed", [11])
 def test_sigkill_of_collect_ends_its_workers_quietly_and_a_rerun_finishes(tmp_path, seed):
     out = tmp_path / "ds"
-    process = _start([*COLLECT, "--out", str(out), "--workers", "2"])
-    _wait_for(lambda: len(_children(process.pid)) >= 2, 120, "the workers")
-    workers = _children(process.pid)
-    # A seeded random moment while the workers record.
-    time.sleep(random.Random(seed).uniform(0.5, 4.0))
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    _wait_for(lambda: not any(_alive(w) for w in workers), 20, "the orphaned workers to end")
-    # Anything the workers print after the parent died would land here: no BrokenPipe tracebacks.
-    assert "Traceback" not in process.stderr.read()
+    _sigkill_parent_while_workers_record(_start([*COLLECT, "--out", str(out), "--workers", "2"]), seed)
     done = finished_episodes(out)
     for index in done:
         read_episode(out / "episodes" / f"episode_{index:06d}.h5")
@@ -358,14 +361,7 @@ def test_sigkill_during_a_dagger_round_keeps_its_finished_episodes_and_a_rerun_f
         "2",
         "--no-progress",
     ]
-    process = _start(dagger)
-    _wait_for(lambda: len(_children(process.pid)) >= 2, 120, "the workers")
-    workers = _children(process.pid)
-    time.sleep(random.Random(seed).uniform(0.5, 4.0))
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    _wait_for(lambda: not any(_alive(w) for w in workers), 20, "the orphaned workers to end")
-    assert "Traceback" not in process.stderr.read()
+    _sigkill_parent_while_workers_record(_start(dagger), seed)
     for index in finished_episodes(out):
         read_episode(out / "episodes" / f"episode_{index:06d}.h5")
     rerun = _run(dagger)

@@ -116,11 +116,7 @@ def _car_datasets(f: h5py.File, car: int) -> dict[str, h5py.Dataset]:
 
 
 def _check_version(path: Path, attrs: dict[str, Any]) -> None:
-    if attrs.get("schema_version") not in schema.READABLE_VERSIONS:
-        raise DatasetError(
-            f"{path}: schema_version {attrs.get('schema_version')!r}, this rc_testbed reads "
-            f"{list(schema.READABLE_VERSIONS)}; use a matching rc_testbed or re-collect"
-        )
+    schema.check_readable(attrs.get("schema_version"), path)
 
 
 @dataclass(eq=False)
@@ -203,11 +199,7 @@ def open_dataset(
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
     meta = read_meta(root)
-    if meta.get("schema_version") not in schema.READABLE_VERSIONS:
-        raise DatasetError(
-            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads "
-            f"{list(schema.READABLE_VERSIONS)}"
-        )
+    schema.check_readable(meta.get("schema_version"), root, "dataset ")
     available = finished_episodes(root)
     if episodes is None:
         chosen = sorted(available)

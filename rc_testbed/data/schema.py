@@ -267,3 +267,12 @@ def check_column_digest(values: np.ndarray, expected: str | None, column: str) -
     """DatasetError when a column read back does not match the checksum written with it."""
     if expected is not None and column_digest(values) != expected:
         raise ChecksumMismatch(f"column {column!r} fails its checksum")
+
+
+def check_readable(version: object, where: object, what: str = "") -> None:
+    """DatasetError unless `version` (a dataset's or an episode file's) is one this rc_testbed reads."""
+    if version not in READABLE_VERSIONS:
+        raise DatasetError(
+            f"{where}: {what}schema_version {version!r}, this rc_testbed reads {list(READABLE_VERSIONS)}; "
+            "use a matching rc_testbed or re-collect"
+        )

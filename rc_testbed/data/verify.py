@@ -39,11 +39,7 @@ def verify_dataset(dataset_dir: StrPath, progress: Callable[[str], object] | Non
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist")
     meta = read_meta(root)
-    if meta.get("schema_version") not in schema.READABLE_VERSIONS:
-        raise DatasetError(
-            f"{root}: dataset schema_version {meta.get('schema_version')!r}, this rc_testbed reads "
-            f"{list(schema.READABLE_VERSIONS)}"
-        )
+    schema.check_readable(meta.get("schema_version"), root, "dataset ")
     report = VerifyReport(root)
     indices = sorted(finished_episodes(root))
     names = {episode_path(root, i).name for i in indices}
