@@ -46,8 +46,20 @@ TRAIN = ["train", "--arch", "cnn2d", "--device", "cpu", "--batch-size", "32", "-
 def _start(args, **kwargs) -> subprocess.Popen:
     # Own process group: a SIGINT to it is what Ctrl-C in a terminal sends.
     return subprocess.Popen(
-        [*RC, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, **kwargs
+        [*RC, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        # A terminal's Ctrl-C: a test run started in the background (`cmd &` in a script) inherits
+        # SIGINT ignored, and Python then never raises KeyboardInterrupt.
+        preexec_fn=_default_sigint,
+        **kwargs,
     )
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _run(args, timeout=600) -> subprocess.CompletedProcess:
