@@ -21,20 +21,34 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 _PR_SET_PDEATHSIG = 1
 _PARENT_POLL_S = 1.0
 
 
-def pool(processes: int, maxtasksperchild: int | None = None):
-    """A spawn-context `multiprocessing.Pool` whose workers end with their parent."""
+def pool(
+    processes: int,
+    maxtasksperchild: int | None = None,
+    setup: Callable[..., None] | None = None,
+    setup_args: tuple = (),
+):
+    """A spawn-context `multiprocessing.Pool` whose workers end with their parent.
+
+    `setup(*setup_args)` runs once in every worker as it starts (what all its jobs share).
+    """
     context = multiprocessing.get_context("spawn")
     return context.Pool(
-        processes=processes, maxtasksperchild=maxtasksperchild, initializer=_init_worker, initargs=(os.getpid(),)
+        processes=processes,
+        maxtasksperchild=maxtasksperchild,
+        initializer=_init_worker,
+        initargs=(os.getpid(), setup, setup_args),
     )
 
 
-def _init_worker(parent_pid: int) -> None:
+def _init_worker(parent_pid: int, setup: Callable[..., None] | None = None, setup_args: tuple = ()) -> None:
+    if setup is not None:
+        setup(*setup_args)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if not _ask_kernel_for_sigterm_on_parent_death():
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()

@@ -138,12 +138,12 @@ def test_missing_dir_and_empty_dataset(tmp_path):
 def test_interrupted_write_leaves_no_partial_episode(root, monkeypatch):
     write_episode(root, 0, *_episode(0))
 
-    def boom(path, *args):  # a crash after the temporary file has been started
-        with h5py.File(path, "w") as f:
-            f.create_dataset("half", data=np.zeros(10))
+    def boom(path, payload):  # a crash half way through writing the temporary file
+        with open(path, "wb") as f:
+            f.write(payload[: len(payload) // 2])
         raise KeyboardInterrupt("killed mid-write")
 
-    monkeypatch.setattr(writer, "_write_file", boom)
+    monkeypatch.setattr(writer, "_write_bytes", boom)
     with pytest.raises(KeyboardInterrupt):
         write_episode(root, 1, *_episode(1))
     monkeypatch.undo()

@@ -139,7 +139,7 @@ def fake_evaluate(monkeypatch):
         monkeypatch.setattr(robustness, "EvalConfig", future)
     calls = []
 
-    def evaluate(spec, config, out_dir, progress=True):
+    def evaluate(spec, config, out_dir, progress=True, backend=None):
         calls.append((spec, config))
         successes = config.trials if spec == "expert" else config.trials // 2
         results = {**_results(successes, config.trials), "config": config.to_dict()}

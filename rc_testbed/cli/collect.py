@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 from rc_testbed.cli import validate
-from rc_testbed.cli.options import add_interface_options, check_task_kwargs, latency_s, parse_task_kwargs
+from rc_testbed.cli.options import (
+    add_backend_options,
+    add_interface_options,
+    backend_from_args,
+    check_task_kwargs,
+    latency_s,
+    parse_task_kwargs,
+)
 
 
 def register(subparsers) -> None:
@@ -14,7 +21,7 @@ def register(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=24)
     p.add_argument("--episode-seconds", type=float, default=30.0, help="sim seconds per episode")
     p.add_argument("--seed", type=int, default=0, help="base seed (0-99); evaluation seeds never overlap")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (one per core)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (one per core), or Ray tasks at once")
     p.add_argument("--plan", default="paper", choices=sorted(PLANS), help="session plan (composition)")
     p.add_argument("--image-size", type=int, default=160)
     p.add_argument(
@@ -32,6 +39,7 @@ def register(subparsers) -> None:
         "sessions (throttle gets half); the labels stay clean. Default 0",
     )
     add_interface_options(p)
+    add_backend_options(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_main)
 
@@ -43,6 +51,7 @@ def _main(args) -> int:
     from rc_testbed.data import format_summary, open_dataset, summarize
 
     _check_numbers(args)
+    backend = backend_from_args(args)
     task_kwargs = parse_task_kwargs(args.task_kwargs)
     latency_s(args.latency_ms)
     config = validate.build(
@@ -62,7 +71,7 @@ def _main(args) -> int:
         "track", sorted({item.task for item in get_plan(args.plan)}), {**task_kwargs, **config.interface_kwargs()}
     )
     validate.output_dir("--out", args.out)
-    stats = collect(args.out, config, workers=args.workers, progress=not args.no_progress)
+    stats = collect(args.out, config, progress=not args.no_progress, backend=backend)
     if stats["episodes_recorded"]:
         rate = stats["frames_recorded"] / stats["wall_s"]
         print(

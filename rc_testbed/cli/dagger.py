@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 from rc_testbed.cli import validate
-from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
+from rc_testbed.cli.options import (
+    add_backend_options,
+    add_interface_options,
+    backend_from_args,
+    latency_s,
+    parse_task_kwargs,
+)
 
 
 def register(subparsers) -> None:
@@ -25,9 +31,10 @@ def register(subparsers) -> None:
         help="which scenarios the policy drives (overtake: all four overtaking scenarios, laps included)",
     )
     p.add_argument("--episode-seconds", type=float, default=12.0)
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1, help="worker processes (one per core), or Ray tasks at once")
     p.add_argument("--no-progress", action="store_true")
     add_interface_options(p)
+    add_backend_options(p)
     # Unlike collect and evaluate, the default is the dataset's own interface.
     p.set_defaults(func=_main, profile=None)
 
@@ -43,6 +50,7 @@ def _main(args) -> int:
     validate.fraction("--beta", args.beta)
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)
+    backend = backend_from_args(args)
     latency_s(args.latency_ms)
     if Path(args.policy).is_file():  # a missing one is reported after the dataset, by dagger_round
         validate.policy_checkpoint("--policy", args.policy)
@@ -58,7 +66,7 @@ def _main(args) -> int:
         latency_ms=args.latency_ms,
         task_kwargs=parse_task_kwargs(args.task_kwargs),
     )
-    stats = dagger_round(args.data, config, workers=args.workers, progress=not args.no_progress)
+    stats = dagger_round(args.data, config, progress=not args.no_progress, backend=backend)
     print(
         f"DAgger round {config.round}: recorded {stats['episodes_recorded']} episodes "
         f"({stats['frames_recorded']} frames) in {stats['wall_s']:.0f} s, skipped {stats['episodes_skipped']} "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 
 def register(subparsers) -> None:
+    from rc_testbed.cli.options import add_backend_options
     from rc_testbed.pipeline.demo import DemoConfig
 
     d = DemoConfig()
@@ -19,17 +20,20 @@ def register(subparsers) -> None:
     p.add_argument("--trials", type=int, default=d.evaluation.trials, help="closed-loop trials per task and policy")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--device", default=d.device, choices=["auto", "cpu", "cuda"])
+    add_backend_options(p)
     p.set_defaults(func=_main)
 
 
 def _main(args) -> int:
     from rc_testbed.cli import validate
+    from rc_testbed.cli.options import backend_from_args
     from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, EPISODES_PER_ROUND, MAX_ROUNDS
 
     # The demo collects, trains, runs DAgger and evaluates with these: the same bounds as those commands.
     validate.int_range("--episodes", args.episodes, 2, DAGGER_FIRST_INDEX)  # one episode is held out
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)
+    backend = backend_from_args(args)
     validate.int_range("--epochs", args.epochs, 1, 100_000)
     validate.int_range("--dagger-rounds", args.dagger_rounds, 0, MAX_ROUNDS)
     validate.int_range("--dagger-episodes", args.dagger_episodes, 1, EPISODES_PER_ROUND)
@@ -54,7 +58,7 @@ def _main(args) -> int:
         seed=args.seed,
         device=args.device,
     )
-    report = run_demo(args.out, config)
+    report = run_demo(args.out, config, backend=backend)
     print(report.read_text())
     print(f"report: {report}")
     return 0

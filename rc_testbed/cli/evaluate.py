@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 from rc_testbed.cli import validate
-from rc_testbed.cli.options import add_interface_options, latency_s, parse_task_kwargs
+from rc_testbed.cli.options import (
+    add_backend_options,
+    add_interface_options,
+    backend_from_args,
+    latency_s,
+    parse_task_kwargs,
+)
 from rc_testbed.errors import RCTestbedError
 
 
@@ -35,7 +41,10 @@ def register(subparsers) -> None:
     p.add_argument("--trial-seconds", type=float, default=12.0)
     p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock, as on the car")
     p.add_argument("--no-video", action="store_true")
-    p.add_argument("--workers", type=int, default=1, help="processes running trials at once (one per core)")
+    p.add_argument(
+        "--workers", type=int, default=1, help="processes running trials at once (one per core), or Ray tasks"
+    )
+    add_backend_options(p)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
     p.add_argument(
         "--overwrite",
@@ -62,6 +71,7 @@ def _main(args) -> int:
         raise RCTestbedError(f"--workers must be >= 1, got {args.workers}")
     if not args.trial_seconds > 0:
         raise RCTestbedError(f"--trial-seconds must be > 0, got {args.trial_seconds}")
+    backend = backend_from_args(args)
     device = args.device
     if device == "auto":
         import torch
@@ -69,7 +79,7 @@ def _main(args) -> int:
         device = "cuda" if torch.cuda.is_available() else "cpu"
     out = validate.output_dir("--out", args.out)
     if args.protocol == "robustness":
-        return _robustness(args, device)
+        return _robustness(args, device, backend)
     replaced = validate.refuse_finished_output("--out", out, RESULT_FILES, "an evaluation", args.overwrite)
     from rc_testbed.deploy.evaluate import EvalConfig, evaluate, markdown_table
     from rc_testbed.deploy.evaluate import task_kwargs as trial_task_kwargs
@@ -98,7 +108,7 @@ def _main(args) -> int:
     suite.make_config("track", args.task, trial_task_kwargs(config, needs_pixels=False))
     for path in replaced:  # the settings are good: the old results may go
         path.unlink(missing_ok=True)
-    results = evaluate(args.policy, config, args.out, progress=not args.no_progress)
+    results = evaluate(args.policy, config, args.out, progress=not args.no_progress, backend=backend)
     print(markdown_table([results]))
     timing = results["timing"]
     print(
@@ -110,7 +120,7 @@ def _main(args) -> int:
     return 0
 
 
-def _robustness(args, device: str) -> int:
+def _robustness(args, device: str, backend) -> int:
     from rc_testbed.deploy.robustness import RobustnessConfig, run_robustness
 
     if args.task_kwargs or args.latency_ms is not None or args.compute_ms is not None or args.profile != "paper":
@@ -128,7 +138,7 @@ def _robustness(args, device: str) -> int:
         trial_seconds=args.trial_seconds,
     )
     try:
-        report = run_robustness(args.policy, config, args.out, progress=not args.no_progress)
+        report = run_robustness(args.policy, config, args.out, progress=not args.no_progress, backend=backend)
     except ValueError as err:  # a folder made with other settings: the message names the keys
         raise RCTestbedError(str(err)) from None
     print(f"{len(report['rows'])} cells; wrote {args.out}/robustness.md, robustness.json, robustness.png")

@@ -1,4 +1,4 @@
-"""Options several commands share: the vehicle interface and `--task-kwargs`."""
+"""Options several commands share: the vehicle interface, `--task-kwargs`, and where jobs run."""
 
 from __future__ import annotations
 
@@ -58,3 +58,41 @@ def check_task_kwargs(domain: str, tasks, kwargs: dict) -> None:
 
     for task in tasks:
         suite.make_config(domain, task, kwargs)
+
+
+def add_backend_options(p) -> None:
+    """--backend, --ray-address, --gpus-per-task (the command has its own --workers)."""
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="where episodes or trials run: local processes, or Ray tasks (pip install -e '.[ray]'); "
+        "with ray, --workers is how many run at once",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="HOST:PORT",
+        help="join the Ray cluster there (default: $RAY_ADDRESS, else a local Ray instance on 127.0.0.1)",
+    )
+    p.add_argument(
+        "--gpus-per-task",
+        type=float,
+        default=0.0,
+        help="ray: GPUs each task asks for (rendering uses the GPU Ray assigns); default 0",
+    )
+
+
+def backend_from_args(args):
+    """The `rc_testbed.backends.Backend` the flags ask for; one-line errors, Ray checked up front."""
+    from rc_testbed.backends import Backend, import_ray
+
+    if args.backend == "local" and (args.ray_address or args.gpus_per_task):
+        raise RCTestbedError("--ray-address and --gpus-per-task need --backend ray")
+    if not (args.gpus_per_task == args.gpus_per_task and 0 <= args.gpus_per_task <= 64):
+        raise RCTestbedError(f"--gpus-per-task must be in [0, 64], got {args.gpus_per_task}")
+    if args.backend == "ray":
+        import_ray()  # not installed: says how, before any work starts
+    return Backend(
+        kind=args.backend, workers=args.workers, ray_address=args.ray_address, gpus_per_task=args.gpus_per_task
+    )

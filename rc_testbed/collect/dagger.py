@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from rc_testbed import suite
+from rc_testbed.backends import Backend, ShippedFile
 from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, make_drivers, scenario
 from rc_testbed.collect.plan import PlanItem, get_plan, schedule
-from rc_testbed.collect.runner import run_jobs
+from rc_testbed.collect.runner import EncodedEpisode, encode, run_episode_jobs
 from rc_testbed.config import from_dict
-from rc_testbed.data import DatasetError, finished_episodes, init_dataset, write_episode
+from rc_testbed.data import DatasetError, finished_episodes, init_dataset
 from rc_testbed.data.episodes import (
     DAGGER_FIRST_INDEX,
     EPISODES_PER_ROUND,
@@ -120,8 +121,14 @@ def round_collect_config(collect_config: CollectConfig, config: DaggerConfig) ->
     return CollectConfig(**{**collect_config.to_dict(), **overrides})
 
 
-def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig):
-    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs)."""
+def record_dagger_episode(
+    item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig, learner_path=None
+):
+    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs).
+
+    `learner_path`: where this process reads the learner (default `config.learner`; a
+    worker on another machine gets a shipped copy).
+    """
     seed = episode_seed(collect_config.seed, index)
     rng = np.random.default_rng(seed)
     episode_config = round_collect_config(collect_config, config)
@@ -129,7 +136,7 @@ def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectCon
     env = suite.load("track", item.task, task_kwargs={"random": seed, **kwargs})
     try:
         drivers = make_drivers(item, spec, env, episode_config, clean=True)
-        learner = PixelLearner(cached_driving_policy(config.learner))
+        learner = PixelLearner(cached_driving_policy(learner_path or config.learner))
         drivers[0] = DaggerMix(learner, drivers[0], config.beta)
         for driver in drivers:
             driver.reset(np.random.default_rng(rng.integers(2**31)))
@@ -149,16 +156,21 @@ def record_dagger_episode(item: PlanItem, index: int, collect_config: CollectCon
     return cars, state, attrs
 
 
-def _record_and_write(job) -> tuple[int, int, str]:
-    out_dir, collect_config, config, item, index = job
+def _record(job, learner: ShippedFile) -> EncodedEpisode:
+    collect_config, config, item, index = job
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    cars, state, attrs = record_dagger_episode(item, index, collect_config, config)
-    write_episode(out_dir, index, cars, state, attrs)
-    return index, sum(len(c["gate"]) for c in cars), attrs["end_status"]
+    cars, state, attrs = record_dagger_episode(item, index, collect_config, config, learner.local_path())
+    return encode(index, cars, state, attrs)
 
 
-def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: bool = True) -> dict:
-    """Record one round into `dataset_dir` (resuming); returns statistics of the episodes recorded now."""
+def dagger_round(
+    dataset_dir, config: DaggerConfig, workers: int = 1, progress: bool = True, backend: Backend | None = None
+) -> dict:
+    """Record one round into `dataset_dir` (resuming); returns statistics of the episodes recorded now.
+
+    `backend` says where the episodes run (default: `workers` local processes); the
+    learner checkpoint is sent to the workers once for the round.
+    """
 
     root = Path(dataset_dir)
     if not (root / "dataset.json").exists():
@@ -168,10 +180,10 @@ def dagger_round(dataset_dir, config: DaggerConfig, workers: int = 1, progress: 
     if not Path(config.learner).is_file():
         raise FileNotFoundError(f"learner checkpoint {config.learner} not found (train one with `rc-testbed train`)")
     with DatasetLock(root):
-        return _record_round(root, config, workers, progress, run_jobs)
+        return _record_round(root, config, backend or Backend(workers=workers), progress)
 
 
-def _record_round(root: Path, config: DaggerConfig, workers: int, progress: bool, run_jobs) -> dict:
+def _record_round(root: Path, config: DaggerConfig, backend: Backend, progress: bool) -> dict:
 
     meta = init_dataset(root, {})  # reopen: checks the schema version, removes stale temporaries
     stored = dict(meta["config"])
@@ -205,10 +217,11 @@ def _record_round(root: Path, config: DaggerConfig, workers: int, progress: bool
     order = schedule(plan, config.episodes)
     done = finished_episodes(root)
     jobs = [
-        (str(root), collect_config, config, plan[order[k]], config.episode_index(k))
+        (collect_config, config, plan[order[k]], config.episode_index(k))
         for k in range(config.episodes)
         if config.episode_index(k) not in done
     ]
-    stats = run_jobs(root, jobs, workers, _record_and_write, f"dagger round {config.round}", progress)
+    learner = ShippedFile.read(config.learner) if jobs else None
+    stats = run_episode_jobs(root, jobs, backend, _record, f"dagger round {config.round}", progress, learner)
     stats["episodes_skipped"] = config.episodes - len(jobs)
     return stats

@@ -12,6 +12,7 @@ disk leaves no temporary behind.
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import time
@@ -195,10 +196,10 @@ def finished_episodes(dataset_dir: StrPath) -> set[int]:
     return found
 
 
-def _write_file(
-    path: Path, index: int, cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray], attrs: dict[str, Any]
+def _write_hdf5(
+    target: Any, index: int, cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray], attrs: dict[str, Any]
 ) -> None:
-    with h5py.File(path, "w") as f:
+    with h5py.File(target, "w") as f:
         f.attrs["schema_version"] = schema.SCHEMA_VERSION
         f.attrs["episode_index"] = int(index)
         f.attrs["num_cars"] = len(cars)
@@ -236,6 +237,47 @@ def _write_file(
             ds.attrs[schema.CHECKSUM_ATTR] = schema.column_digest(np.asarray(state[col.name], dtype=col.dtype))
 
 
+def encode_episode(
+    index: int, cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray], attrs: dict[str, Any]
+) -> bytes:
+    """Validate one episode and return its HDF5 file's bytes (built in memory, nothing written).
+
+    A worker encodes (the compression is the costly part) and the process that owns the
+    dataset writes the bytes with `write_episode_file`, so workers need no view of the
+    dataset folder and a worker that dies leaves no file. The bytes do not depend on
+    which process or machine encoded them.
+    """
+    if int(index) < 0:
+        raise ValueError(f"episode index must be >= 0, got {index}")
+    schema.validate_episode(cars, state, attrs)
+    buffer = io.BytesIO()
+    _write_hdf5(buffer, index, cars, state, attrs)
+    return buffer.getvalue()
+
+
+def write_episode_file(dataset_dir: StrPath, index: int, payload: bytes, *, overwrite: bool = False) -> Path:
+    """Atomically write an episode encoded by `encode_episode`; returns its final path.
+
+    FileExistsError if the episode exists and not `overwrite`; DiskFull (one line, no
+    temporary left) when it does not fit.
+    """
+    if int(index) < 0:
+        raise ValueError(f"episode index must be >= 0, got {index}")
+    read_meta(dataset_dir)  # init_dataset must have run: every episode belongs to a described dataset
+    final = episode_path(dataset_dir, index)
+    if final.exists() and not overwrite:
+        raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    ensure_free_space(final, len(payload) + (1 << 20))
+    write_atomic(final, lambda tmp: _write_bytes(tmp, payload))
+    return final
+
+
+def _write_bytes(path: StrPath, payload: bytes) -> None:
+    with open(path, "wb") as f:
+        f.write(payload)
+
+
 def write_episode(
     dataset_dir: StrPath,
     index: int,
@@ -245,7 +287,7 @@ def write_episode(
     *,
     overwrite: bool = False,
 ) -> Path:
-    """Validate and atomically write one episode; returns its final path.
+    """Validate and atomically write one episode (`encode_episode` then `write_episode_file`).
 
     cars: one dict of columns per car (schema.CAR_COLUMNS), all with the same T.
     state: scene columns (schema.STATE_COLUMNS).
@@ -253,21 +295,9 @@ def write_episode(
     Raises ValueError naming the offending column before anything is written,
     FileExistsError if the episode exists and not `overwrite`.
     """
-    if int(index) < 0:
-        raise ValueError(f"episode index must be >= 0, got {index}")
-    schema.validate_episode(cars, state, attrs)
-    read_meta(dataset_dir)  # init_dataset must have run: every episode belongs to a described dataset
-    final = episode_path(dataset_dir, index)
-    if final.exists() and not overwrite:
-        raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    # HDF5 handles a full disk badly (tracebacks from its C layer, at worst a crash):
-    # refuse up front when even the uncompressed columns would not fit.
-    ensure_free_space(final, _raw_bytes(cars, state))
-    write_atomic(final, lambda tmp: _write_file(tmp, index, cars, state, attrs))
-    return final
-
-
-def _raw_bytes(cars: list[dict[str, np.ndarray]], state: dict[str, np.ndarray]) -> int:
-    arrays = [np.asarray(v) for columns in cars for v in columns.values()] + [np.asarray(v) for v in state.values()]
-    return int(sum(a.nbytes for a in arrays)) + (1 << 20)
+    read_meta(dataset_dir)
+    if episode_path(dataset_dir, index).exists() and not overwrite:
+        raise FileExistsError(
+            f"{episode_path(dataset_dir, index)} exists; skip it (see finished_episodes) or pass overwrite=True"
+        )
+    return write_episode_file(dataset_dir, index, encode_episode(index, cars, state, attrs), overwrite=overwrite)

@@ -27,12 +27,12 @@ import numpy as np
 from tqdm import tqdm
 
 from rc_testbed import suite
-from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic, write_text_atomic
+from rc_testbed.atomic import remove_stale_temporaries, write_atomic, write_json_atomic, write_text_atomic
+from rc_testbed.backends import Backend, ShippedFile, run_jobs
 from rc_testbed.data.episodes import MAX_COLLECTION_SEED
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
-from rc_testbed.deploy.policies import cached_policy, load_policy
-from rc_testbed.workers import pool as worker_pool
+from rc_testbed.deploy.policies import cached_policy, load_policy, resolve_checkpoint
 from rc_testbed.world.interface import get_profile
 
 RESULTS_SCHEMA_VERSION = 1
@@ -119,36 +119,48 @@ def task_kwargs(config: EvalConfig, needs_pixels: bool) -> dict:
     return {**kwargs, **config.task_kwargs}
 
 
-def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = True, policy=None) -> dict:
+def evaluate(
+    policy_spec: str,
+    config: EvalConfig,
+    out_dir,
+    progress: bool = True,
+    policy=None,
+    backend: Backend | None = None,
+) -> dict:
     """Run the trials, write results.json, table.md, trajectories.png (and a video); return the results.
 
-    With `config.workers` > 1 the trials run in that many processes, each loading
-    `policy_spec` itself (a `policy` object given here always runs in this process).
+    The trials run on `backend` (default: `config.workers` local processes; with one
+    worker, in this process); a checkpoint is sent to the workers once. A `policy`
+    object given here always runs in this process. The scores do not depend on where
+    the trials ran.
     """
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out_dir)  # what a killed run left half-written
-    parallel = config.workers > 1 and policy is None and config.trials > 1
-    if not parallel:
-        policy = policy or load_policy(policy_spec, device=config.device)
+    backend = backend or Backend(workers=config.workers)
+    in_process = policy is not None or (backend.kind == "local" and (backend.workers <= 1 or config.trials == 1))
     is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
-    jobs = [(policy_spec, config, trial, str(out_dir)) for trial in range(config.trials)]
     bar = tqdm(total=config.trials, desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr)
-    outcomes = []
-    if parallel:
-        with worker_pool(config.workers) as pool:
-            for outcome in pool.imap(_trial_job, jobs):
-                outcomes.append(outcome)
-                bar.update(1)
+    outcomes: dict[int, TrialOutcome] = {}
+    if in_process:
+        policy = policy or load_policy(policy_spec, device=config.device)
+        for trial in range(config.trials):
+            outcomes[trial] = run_trial(policy, config, trial)
+            _write_trial_video(out_dir, outcomes[trial])
+            bar.update(1)
     else:
-        for job in jobs:
-            outcomes.append((*run_trial(policy, *job[1:]), getattr(policy, "name", policy_spec)))
+        shipped = None if policy_spec == "expert" else ShippedFile.read(resolve_checkpoint(policy_spec))
+        jobs = [(policy_spec, config, trial) for trial in range(config.trials)]
+        for outcome in run_jobs(_trial_job, jobs, backend, shipped):
+            outcomes[outcome.trial] = outcome
+            _write_trial_video(out_dir, outcome)
             bar.update(1)
     bar.close()
-    rows = [row for row, _, _, _ in outcomes]
-    traces = [trace for _, trace, _, _ in outcomes]
-    track, name = outcomes[-1][2], outcomes[-1][3]
+    ordered = [outcomes[trial] for trial in range(config.trials)]
+    rows = [outcome.row for outcome in ordered]
+    traces = [outcome.trace for outcome in ordered]
+    track, name = ordered[-1].track, ordered[-1].policy_name
     results = aggregate(rows, config, name, is_overtake, timing_summary(traces))
     # The resolved chain (profile, delay override, compute time) the trials drove through, before
     # any per-episode randomisation of it.
@@ -170,8 +182,20 @@ def evaluate(policy_spec: str, config: EvalConfig, out_dir, progress: bool = Tru
     return results
 
 
-def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
-    """One trial: (its results row, its trace without video frames, the track)."""
+@dataclass
+class TrialOutcome:
+    """One trial's results row, its trace (no video frames), the track, the policy's name, its video's bytes."""
+
+    trial: int
+    row: dict
+    trace: Any
+    track: Any
+    policy_name: str
+    video: bytes | None = None
+
+
+def run_trial(policy, config: EvalConfig, trial: int) -> TrialOutcome:
+    """One trial. Its video (for `config.video_trial`) comes back as MP4 bytes for the caller to write."""
     is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
     kwargs = task_kwargs(config, policy.needs_pixels or config.video_trial is not None)
     env = suite.load("track", config.task, task_kwargs={"random": trial_seed(config.seed, trial), **kwargs})
@@ -185,23 +209,38 @@ def run_trial(policy, config: EvalConfig, trial: int, out_dir: str):
         passed = bool(getattr(env.task, "passed", False)) if is_overtake else None
         row = trial_scores(env.physics.track, trace, env.task.status, passed, is_overtake)
         row["seed"] = trial_seed(config.seed, trial)
+        video = None
         if recorder is not None:
             recorder.close()
-            from rc_testbed.deploy.video import write_video  # noqa: PLC0415 - video (imageio, ffmpeg) only when asked
+            from rc_testbed.deploy.video import encode_video  # noqa: PLC0415 - video (imageio, ffmpeg) only when asked
 
-            row["video"] = write_video(Path(out_dir) / f"trial_{trial:02d}.mp4", trace.frames)
+            video = encode_video(trace.frames)
+            row["video"] = video_name(trial)
             trace.frames.clear()
-        return row, trace, env.physics.track
+        name = getattr(policy, "name", "policy")
+        return TrialOutcome(trial, row, trace, env.physics.track, name, video)
     finally:
         env.close()
 
 
-def _trial_job(job):
+def video_name(trial: int) -> str:
+    return f"trial_{trial:02d}.mp4"
+
+
+def _write_trial_video(out_dir: Path, outcome: TrialOutcome) -> None:
+    if outcome.video is not None:
+        payload = outcome.video
+        write_atomic(out_dir / video_name(outcome.trial), lambda tmp: Path(tmp).write_bytes(payload))
+        outcome.video = None
+
+
+def _trial_job(job, shipped: ShippedFile | None) -> TrialOutcome:
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    spec, config, trial, out_dir = job
-    policy = cached_policy(spec, device=config.device)
-    return (*run_trial(policy, config, trial, out_dir), getattr(policy, "name", spec))
+    spec, config, trial = job
+    local_spec = spec if shipped is None else str(shipped.local_path())
+    policy = cached_policy(local_spec, device=config.device)
+    return run_trial(policy, config, trial)
 
 
 def aggregate(

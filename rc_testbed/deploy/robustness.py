@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
+from rc_testbed.backends import Backend, session
 from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate, policy_file_identity
 from rc_testbed.deploy.stats import format_rate, wilson_interval
 
@@ -123,8 +124,13 @@ def differing_keys(stored: dict, wanted: dict, ignore=()) -> list[str]:
     return sorted(k for k in set(stored) | set(wanted) if k not in ignore and stored.get(k) != wanted.get(k))
 
 
-def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress: bool = True) -> dict:
+def run_robustness(
+    policy_spec: str, config: RobustnessConfig, out_dir, progress: bool = True, backend: Backend | None = None
+) -> dict:
     """Run (or resume) every cell for the policy and the expert; write the json, table and figure; return the json.
+
+    `backend`: where the trials run (default `config.workers` local processes); one
+    Ray connection serves every cell.
 
     Raises ValueError, before running anything, when out_dir holds a run made
     with another robustness config or a cell made with another EvalConfig.
@@ -163,10 +169,12 @@ def run_robustness(policy_spec: str, config: RobustnessConfig, out_dir, progress
             else:
                 jobs.append((spec, cell, wanted, folder))
     write_json_atomic(top_path, top)
-    for i, (spec, cell, wanted, folder) in enumerate(jobs, 1):
-        if progress:
-            logger.info("[robustness %d/%d] %s on %s", i, len(jobs), policy_label(spec), cell.name)
-        results[(policy_label(spec), cell)] = evaluate(spec, wanted, folder, progress=progress)
+    backend = backend or Backend(workers=config.workers)
+    with session(backend):
+        for i, (spec, cell, wanted, folder) in enumerate(jobs, 1):
+            if progress:
+                logger.info("[robustness %d/%d] %s on %s", i, len(jobs), policy_label(spec), cell.name)
+            results[(policy_label(spec), cell)] = evaluate(spec, wanted, folder, progress=progress, backend=backend)
     rows = summarise({key: results[key] for key in ((policy_label(spec), cell) for spec in policies for cell in cells)})
     report = {"policy": policy_spec, "config": config.to_dict(), "rows": rows}
     write_json_atomic(out_dir / "robustness.json", report)

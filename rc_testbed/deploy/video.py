@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -31,6 +32,14 @@ class FrameRecorder:
 
     def close(self) -> None:
         self._renderer.close()
+
+
+def encode_video(frames, fps: int = 25) -> bytes:
+    """RGB frames as the bytes of an H.264 MP4 (encoded in a temporary folder of this machine)."""
+    with tempfile.TemporaryDirectory(prefix="rc_testbed-video-") as folder:
+        path = Path(folder) / "video.mp4"
+        write_video(path, frames, fps)
+        return path.read_bytes()
 
 
 def write_video(path, frames, fps: int = 25) -> str:

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
+from rc_testbed.backends import Backend, session
 from rc_testbed.collect.dagger import DaggerConfig, dagger_round
 from rc_testbed.collect.episode import CollectConfig
 from rc_testbed.collect.runner import collect, composition
@@ -86,18 +87,30 @@ class DemoConfig:
         return to_dict(self)
 
 
-def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Path:
+def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info, backend: Backend | None = None) -> Path:
+    """Run (or resume) the whole pipeline in `out_dir`; returns the report's path.
 
-    out = Path(out_dir)
+    `backend`: where collection, DAgger and evaluation jobs run (default
+    `config.workers` local processes); one Ray connection serves every stage.
+    """
+    backend = backend or Backend(workers=config.workers)
+    with session(backend):
+        return _run_demo(Path(out_dir), config, log, backend)
+
+
+def _run_demo(out: Path, config: DemoConfig, log, backend: Backend) -> Path:
+
     out.mkdir(parents=True, exist_ok=True)
     _check_resume(out / "demo_config.json", config)
     write_json_atomic(out / "demo_config.json", config.to_dict())
     timings = {}
 
     start = time.perf_counter()
-    log(f"[1/5] collecting {config.episodes} episodes x {config.episode_seconds:.0f} s with {config.workers} workers")
+    log(
+        f"[1/5] collecting {config.episodes} episodes x {config.episode_seconds:.0f} s on {backend.kind} with {backend.workers} workers"
+    )
     collect_config = demo_collect_config(config)
-    collect(out / "dataset", collect_config, workers=config.workers, progress=True)
+    collect(out / "dataset", collect_config, progress=True, backend=backend)
     timings["collect_s"] = time.perf_counter() - start
 
     start = time.perf_counter()
@@ -125,7 +138,7 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Pat
             beta=config.dagger.beta,
             episode_seconds=config.dagger.episode_seconds,
         )
-        dagger_round(out / "dataset", dagger, workers=config.workers, progress=True)
+        dagger_round(out / "dataset", dagger, progress=True, backend=backend)
         tuned = out / f"cnn3d_dagger{r}"
         tune_config = replace(
             train_config, epochs=config.dagger.epochs, lr=config.dagger.lr, init_from=str(run / "best.pt")
@@ -151,7 +164,7 @@ def run_demo(out_dir, config: DemoConfig = DemoConfig(), log=logger.info) -> Pat
             if stored is not None:
                 evaluations[(task, name)] = stored
                 continue
-            evaluations[(task, name)] = evaluate(str(policy), eval_config, folder, progress=True)
+            evaluations[(task, name)] = evaluate(str(policy), eval_config, folder, progress=True, backend=backend)
     timings["evaluate_s"] = time.perf_counter() - start
 
     report = out / "report.md"

@@ -1,0 +1,92 @@
+"""Where jobs run (rc_testbed.backends): local processes, the shared value, shipped files, bad settings."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rc_testbed.backends import Backend, ShippedFile, run_jobs
+from rc_testbed.errors import ConfigError
+
+
+def _square_with_pid(job, shared):
+    return job, job * job, shared, os.getpid()
+
+
+def test_local_backend_runs_every_job_once_with_the_shared_value():
+    for backend in (Backend(workers=1), Backend(workers=2)):
+        results = list(run_jobs(_square_with_pid, range(6), backend, shared={"policy": b"x" * 10}))
+        assert sorted(r[0] for r in results) == list(range(6))
+        assert all(r[1] == r[0] ** 2 and r[2] == {"policy": b"x" * 10} for r in results)
+        pids = {r[3] for r in results}
+        if backend.workers == 1:
+            assert pids == {os.getpid()}  # one worker: in this process, no pool
+        else:
+            assert os.getpid() not in pids
+
+
+def test_no_jobs_start_nothing():
+    assert list(run_jobs(_square_with_pid, [], Backend(kind="ray", workers=4))) == []
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"kind": "slurm"}, "backend must be one of"),
+        ({"workers": 0}, "workers must be >= 1"),
+        ({"ray_address": "127.0.0.1:6379"}, "need --backend ray"),
+        ({"kind": "ray", "gpus_per_task": -1}, "gpus per task"),
+    ],
+)
+def test_bad_backend_settings_are_refused(kwargs, message):
+    with pytest.raises(ConfigError, match=message):
+        Backend(**kwargs)
+
+
+def test_shipped_file_is_the_original_where_it_exists_and_a_copy_under_the_same_name_elsewhere(tmp_path):
+    run = tmp_path / "my_run"
+    run.mkdir()
+    original = run / "best.pt"
+    original.write_bytes(b"weights" * 1000)
+    shipped = ShippedFile.read(original)
+    assert shipped.local_path() == original
+    original.write_bytes(b"retrained")  # another file now: the shipped bytes win
+    copy = shipped.local_path()
+    assert copy != original and copy.read_bytes() == b"weights" * 1000
+    assert (copy.parent.name, copy.name) == ("my_run", "best.pt")  # names derived from parent/name agree
+    original.unlink()  # a node that never had it
+    assert shipped.local_path() == copy
+
+
+def test_ray_backend_without_ray_installed_says_how_to_install(tmp_path):
+    shadow = tmp_path / "no_ray"
+    (shadow / "ray").mkdir(parents=True)
+    (shadow / "ray" / "__init__.py").write_text("raise ImportError('No module named ray')\n")
+    env = {**os.environ, "PYTHONPATH": f"{shadow}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    done = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "collect", "--out", str(tmp_path / "ds"), "--backend", "ray"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs Ray" in lines[0] and 'pip install -e ".[ray]"' in lines[0]
+    assert not (tmp_path / "ds").exists()  # refused before anything was made
+
+
+def test_ray_options_without_the_ray_backend_are_refused(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "evaluate", "--policy", "expert", "--out", str(tmp_path / "e")]
+        + ["--ray-address", "127.0.0.1:1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "need --backend ray" in done.stderr
+    assert not Path(tmp_path / "e" / "results.json").exists()
