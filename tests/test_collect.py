@@ -29,7 +29,7 @@ def test_schedule_tracks_the_weights_at_every_prefix():
 
 
 def test_collection_seeds_never_reach_the_evaluation_seeds():
-    assert episode_seed(99, 9_999) < MAX_COLLECTION_SEED
+    assert episode_seed(99, 4_999) < MAX_COLLECTION_SEED and episode_seed(99, 499, source=10) < MAX_COLLECTION_SEED
     with pytest.raises(ValueError, match="held-out evaluation seeds"):
         episode_seed(100, 0)
 

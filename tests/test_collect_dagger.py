@@ -9,7 +9,7 @@ from rc_testbed.collect.dagger import DaggerConfig, PixelLearner, dagger_round
 from rc_testbed.collect.episode import CollectConfig
 from rc_testbed.collect.runner import collect, composition
 from rc_testbed.data import DatasetError, open_dataset
-from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, MAX_COLLECTION_SEED, dagger_episode_index, episode_seed
+from rc_testbed.data.episodes import MAX_COLLECTION_SEED, dagger_episode_index, episode_seed, is_collected
 from rc_testbed.policy.checkpoint import save_checkpoint
 from rc_testbed.policy.config import PolicyConfig
 from rc_testbed.policy.inference import DrivingPolicy
@@ -39,15 +39,12 @@ def test_round_appends_episodes_with_disjoint_indices_seeds_and_provenance(dagge
     ds_dir, config, stats = dagger_dataset
     assert stats["episodes_recorded"] == 2
     ds = open_dataset(ds_dir, load_images=False)
-    new = [e for e in ds.episodes if e >= DAGGER_FIRST_INDEX]
-    assert (
-        new
-        == [config.episode_index(0), config.episode_index(1)]
-        == [dagger_episode_index(2, 0), dagger_episode_index(2, 1)]
-    )
-    for e in new:
+    new = [e for e in ds.episodes if not is_collected(e)]
+    assert new == [dagger_episode_index(2, 0), dagger_episode_index(2, 1)] == [2_000_000, 2_000_001]
+    for k, e in enumerate(new):
         attrs = ds.episode_attrs[e]
-        assert attrs["seed"] == episode_seed(3, e) < MAX_COLLECTION_SEED
+        # The legacy seed slot of round 2 (what the same round drew before numbering 2).
+        assert attrs["seed"] == episode_seed(3, k, source=2) == 3 * 10_000 + 5500 + k < MAX_COLLECTION_SEED
         assert attrs["plan_item"].startswith("dagger_overtake_")
         assert attrs["config"]["dagger"] == config.to_dict()
         episode = ds.episode_id == e
@@ -71,7 +68,7 @@ def test_executed_commands_are_the_learners_on_every_frame_or_the_experts_label(
     ds = open_dataset(ds_dir)
     policy = DrivingPolicy.from_checkpoint(config.learner)
     from_expert = []
-    for e in (config.episode_index(0), config.episode_index(1)):
+    for e in (dagger_episode_index(config.round, 0), dagger_episode_index(config.round, 1)):
         ego = (ds.episode_id == e) & (ds.car == 0)
         # Replaying the learner on the recorded frames gives its commands only if it
         # saw every frame, in order, from a reset at the episode's start.
@@ -114,3 +111,20 @@ def test_bad_round_settings_are_refused(tmp_path):
         DaggerConfig(learner="x.pt", plan="nope")
     with pytest.raises(FileNotFoundError, match="rc-testbed collect"):
         dagger_round(tmp_path / "missing", DaggerConfig(learner="x.pt"))
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_a_dataset_made_before_numbering_2_gets_its_rounds_at_the_old_indices(dagger_dataset, tmp_path):
+    _, config, _ = dagger_dataset
+    ds = tmp_path / "legacy"
+    collect(ds, CollectConfig(plan="overtake", episodes=1, episode_seconds=0.6, seed=3), progress=False)
+    meta = json.loads((ds / "dataset.json").read_text())
+    del meta["numbering"]  # what every dataset made before numbering 2 looks like
+    (ds / "dataset.json").write_text(json.dumps(meta))
+    legacy_round = DaggerConfig(**{**config.to_dict(), "round": 1, "episodes": 1, "episode_seconds": 0.6})
+    dagger_round(ds, legacy_round, progress=False)
+    attrs = open_dataset(ds, load_images=False).episode_attrs
+    assert sorted(attrs) == [0, 5000] and attrs[5000]["seed"] == 3 * 10_000 + 5000
+    with pytest.raises(DatasetError, match="at most 10 DAgger rounds of 500 episodes"):
+        dagger_round(ds, DaggerConfig(**{**legacy_round.to_dict(), "round": 11}), progress=False)

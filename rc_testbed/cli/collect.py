@@ -96,17 +96,17 @@ MAX_IMAGE_SIZE = 1024  # px; the paper's fisheye is 160
 
 
 def _check_numbers(args) -> None:
-    from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, MAX_BASE_SEED, MAX_COLLECTION_SEED
+    from rc_testbed.data.episodes import EPISODES_PER_SOURCE, MAX_BASE_SEED, MAX_COLLECTION_SEED
 
-    # Episode indices from DAGGER_FIRST_INDEX on belong to DAgger rounds; seeds stay below
-    # the held-out evaluation seeds (data.episodes.episode_seed).
-    validate.int_range("--episodes", args.episodes, 1, DAGGER_FIRST_INDEX)
+    # Episode indices and seeds (data.episodes): a collection holds up to EPISODES_PER_SOURCE
+    # episodes, seeded apart from the held-out evaluation seeds.
+    validate.int_range("--episodes", args.episodes, 1, EPISODES_PER_SOURCE)
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)
     validate.seed(
         "--seed",
         args.seed,
         MAX_BASE_SEED,
-        f" (episode seeds stay below the held-out evaluation seeds, {MAX_COLLECTION_SEED}+)",
+        f" (episode seeds stay apart from the held-out evaluation seeds, {MAX_COLLECTION_SEED}+)",
     )
     validate.int_range("--image-size", args.image_size, 16, MAX_IMAGE_SIZE)

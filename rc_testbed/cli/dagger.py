@@ -43,10 +43,10 @@ def _main(args) -> int:
     from pathlib import Path
 
     from rc_testbed.collect.dagger import DaggerConfig, dagger_round
-    from rc_testbed.data.episodes import EPISODES_PER_ROUND, MAX_ROUNDS
+    from rc_testbed.data.episodes import EPISODES_PER_SOURCE, MAX_ROUNDS
 
     validate.int_range("--round", args.round, 1, MAX_ROUNDS)
-    validate.int_range("--episodes", args.episodes, 1, EPISODES_PER_ROUND)
+    validate.int_range("--episodes", args.episodes, 1, EPISODES_PER_SOURCE)
     validate.fraction("--beta", args.beta)
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)

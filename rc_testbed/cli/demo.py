@@ -27,16 +27,16 @@ def register(subparsers) -> None:
 def _main(args) -> int:
     from rc_testbed.cli import validate
     from rc_testbed.cli.options import backend_from_args
-    from rc_testbed.data.episodes import DAGGER_FIRST_INDEX, EPISODES_PER_ROUND, MAX_ROUNDS
+    from rc_testbed.data.episodes import EPISODES_PER_SOURCE, MAX_ROUNDS
 
     # The demo collects, trains, runs DAgger and evaluates with these: the same bounds as those commands.
-    validate.int_range("--episodes", args.episodes, 2, DAGGER_FIRST_INDEX)  # one episode is held out
+    validate.int_range("--episodes", args.episodes, 2, EPISODES_PER_SOURCE)  # one episode is held out
     validate.positive("--episode-seconds", args.episode_seconds, unit=" (sim seconds)")
     validate.int_range("--workers", args.workers, 1, 256)
     backend = backend_from_args(args)
     validate.int_range("--epochs", args.epochs, 1, 100_000)
     validate.int_range("--dagger-rounds", args.dagger_rounds, 0, MAX_ROUNDS)
-    validate.int_range("--dagger-episodes", args.dagger_episodes, 1, EPISODES_PER_ROUND)
+    validate.int_range("--dagger-episodes", args.dagger_episodes, 1, EPISODES_PER_SOURCE)
     validate.int_range("--dagger-epochs", args.dagger_epochs, 1, 100_000)
     validate.int_range("--trials", args.trials, 1, 1000)
     validate.seed("--seed", args.seed, 99, " (it is the collection's base seed too)")

@@ -69,6 +69,8 @@ def _main(args) -> int:
         raise RCTestbedError(f"--trials must be in [1, 1000], got {args.trials}")
     if args.workers < 1:
         raise RCTestbedError(f"--workers must be >= 1, got {args.workers}")
+    if not 0 <= args.seed < 1000:
+        raise RCTestbedError(f"--seed must be in [0, 1000) (trial seeds 1e6 + 1000 seed + k), got {args.seed}")
     if not args.trial_seconds > 0:
         raise RCTestbedError(f"--trial-seconds must be > 0, got {args.trial_seconds}")
     backend = backend_from_args(args)

@@ -49,6 +49,14 @@ def register(subparsers) -> None:
         default=None,
         help="start from this checkpoint's weights and network settings (fine-tuning, e.g. after `rc-testbed dagger`)",
     )
+    p.add_argument(
+        "--image-cache-mb",
+        type=float,
+        default=None,
+        metavar="MIB",
+        help="stream frames from the episode files through a cache of this many MiB instead of "
+        "decoding the whole dataset into memory (for datasets larger than RAM; same results)",
+    )
     p.set_defaults(func=_main)
 
 
@@ -71,6 +79,8 @@ def _main(args) -> int:
     validate.seed("--seed", args.seed)
     validate.int_range("--label-lead-frames", args.label_lead_frames, 0, 25)
     validate.device("--device", args.device)
+    if args.image_cache_mb is not None:
+        validate.positive("--image-cache-mb", args.image_cache_mb, high=1e7, unit=" MiB")
     if args.resume and args.overwrite:
         raise ArgumentError(
             "--resume and --overwrite contradict each other: --resume continues the run in "
@@ -113,7 +123,15 @@ def _main(args) -> int:
         open_dataset(args.data, load_images=False)  # a missing or empty --data must not cost the old run
         for name in RUN_FILES:
             Path(out, name).unlink(missing_ok=True)
-    m = train(config, args.data, args.out, device=args.device, resume=args.resume, verbose=not args.quiet)
+    m = train(
+        config,
+        args.data,
+        args.out,
+        device=args.device,
+        resume=args.resume,
+        verbose=not args.quiet,
+        image_cache_mb=args.image_cache_mb,
+    )
     print(
         json.dumps(
             {k: m[k] for k in ("arch", "epochs", "r2_steering", "r2_throttle", "best_checkpoint", "val_episodes")}

@@ -9,9 +9,9 @@ visit the states it drifts into. The episodes are appended to the dataset the
 learner was trained on, so `rc-testbed train --data DS` then trains on the
 aggregate, as DAgger prescribes.
 
-Episode indices of round r start at DAGGER_FIRST_INDEX + (r - 1) * EPISODES_PER_ROUND,
-above every collection episode, and seeds follow `data.episodes.episode_seed`, so
-they stay below the held-out evaluation seeds. Each episode records its round,
+Episode indices of round r follow `data.episodes.dagger_episode_index` (apart from
+every collection episode and every other round's) and seeds `data.episodes.episode_seed`
+(apart from the held-out evaluation seeds). Each episode records its round,
 beta and the learner checkpoint (path, training epoch) in its attributes; the
 round's settings are added to dataset.json under "dagger_rounds". A round resumes
 per episode, like `collect`.
@@ -34,12 +34,14 @@ from rc_testbed.collect.runner import EncodedEpisode, encode, run_episode_jobs
 from rc_testbed.config import from_dict
 from rc_testbed.data import DatasetError, finished_episodes, init_dataset
 from rc_testbed.data.episodes import (
-    DAGGER_FIRST_INDEX,
-    EPISODES_PER_ROUND,
+    EPISODES_PER_SOURCE,
     MAX_ROUNDS,
     dagger_episode_index,
+    dataset_numbering,
     episode_seed,
     is_collected,
+    max_episodes,
+    max_rounds,
 )
 from rc_testbed.data.lock import DatasetLock
 from rc_testbed.data.writer import config_differences, update_meta
@@ -69,14 +71,11 @@ class DaggerConfig:
     def __post_init__(self):
         if not 1 <= self.round <= MAX_ROUNDS:
             raise ValueError(f"round must be in [1, {MAX_ROUNDS}], got {self.round}")
-        if not 1 <= self.episodes <= EPISODES_PER_ROUND:
-            raise ValueError(f"episodes per round must be in [1, {EPISODES_PER_ROUND}], got {self.episodes}")
+        if not 1 <= self.episodes <= EPISODES_PER_SOURCE:
+            raise ValueError(f"episodes per round must be in [1, {EPISODES_PER_SOURCE}], got {self.episodes}")
         if not 0.0 <= self.beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {self.beta}")
         get_plan(self.plan)
-
-    def episode_index(self, k: int) -> int:
-        return dagger_episode_index(self.round, k)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -122,14 +121,14 @@ def round_collect_config(collect_config: CollectConfig, config: DaggerConfig) ->
 
 
 def record_dagger_episode(
-    item: PlanItem, index: int, collect_config: CollectConfig, config: DaggerConfig, learner_path=None
+    item: PlanItem, k: int, collect_config: CollectConfig, config: DaggerConfig, learner_path=None
 ):
-    """Drive one episode with the learner (mixed with the expert); returns (cars, state, attrs).
+    """Drive the k-th episode of the round with the learner (mixed with the expert); returns (cars, state, attrs).
 
     `learner_path`: where this process reads the learner (default `config.learner`; a
     worker on another machine gets a shipped copy).
     """
-    seed = episode_seed(collect_config.seed, index)
+    seed = episode_seed(collect_config.seed, k, source=config.round)
     rng = np.random.default_rng(seed)
     episode_config = round_collect_config(collect_config, config)
     kwargs, spec = scenario(item, episode_config, rng)
@@ -157,9 +156,9 @@ def record_dagger_episode(
 
 
 def _record(job, learner: ShippedFile) -> EncodedEpisode:
-    collect_config, config, item, index = job
+    collect_config, config, item, k, index = job
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    cars, state, attrs = record_dagger_episode(item, index, collect_config, config, learner.local_path())
+    cars, state, attrs = record_dagger_episode(item, k, collect_config, config, learner.local_path())
     return encode(index, cars, state, attrs)
 
 
@@ -195,12 +194,14 @@ def _record_round(root: Path, config: DaggerConfig, backend: Backend, progress: 
     episode_config = round_collect_config(collect_config, config)
     for task in sorted({item.task for item in plan}):
         suite.make_config("track", task, {**episode_config.task_kwargs, **episode_config.interface_kwargs()})
-    if collect_config.episodes > DAGGER_FIRST_INDEX:
+    numbering = dataset_numbering(meta)
+    if config.round > max_rounds(numbering) or config.episodes > max_episodes(config.round, numbering):
         raise DatasetError(
-            f"{root} was collected with {collect_config.episodes} episodes; DAgger rounds start at "
-            f"episode {DAGGER_FIRST_INDEX} and would mix with them"
+            f"{root} numbers its episodes as rc_testbed did before numbering 2: at most {max_rounds(numbering)} "
+            f"DAgger rounds of {max_episodes(1, numbering)} episodes; record larger rounds on a dataset "
+            "collected with this rc_testbed"
         )
-    if not any(is_collected(e) for e in finished_episodes(root)):
+    if not any(is_collected(e, numbering) for e in finished_episodes(root)):
         raise DatasetError(f"{root} has no collected episodes to extend (run or resume `rc-testbed collect`)")
     rounds = {r["round"]: r for r in meta.get("dagger_rounds", [])}
     old = rounds.get(config.round)
@@ -216,11 +217,8 @@ def _record_round(root: Path, config: DaggerConfig, backend: Backend, progress: 
 
     order = schedule(plan, config.episodes)
     done = finished_episodes(root)
-    jobs = [
-        (collect_config, config, plan[order[k]], config.episode_index(k))
-        for k in range(config.episodes)
-        if config.episode_index(k) not in done
-    ]
+    indices = [dagger_episode_index(config.round, k, numbering) for k in range(config.episodes)]
+    jobs = [(collect_config, config, plan[order[k]], k, index) for k, index in enumerate(indices) if index not in done]
     learner = ShippedFile.read(config.learner) if jobs else None
     stats = run_episode_jobs(root, jobs, backend, _record, f"dagger round {config.round}", progress, learner)
     stats["episodes_skipped"] = config.episodes - len(jobs)

@@ -24,7 +24,8 @@ from tqdm import tqdm
 from rc_testbed.backends import Backend, run_jobs
 from rc_testbed.collect.episode import CollectConfig, record_episode
 from rc_testbed.collect.plan import get_plan, schedule
-from rc_testbed.data import encode_episode, finished_episodes, init_dataset, write_episode_file
+from rc_testbed.data import DatasetError, encode_episode, finished_episodes, init_dataset, write_episode_file
+from rc_testbed.data.episodes import NUMBERING_VERSION, dataset_numbering, max_episodes
 from rc_testbed.data.lock import DatasetLock
 
 logger = logging.getLogger(__name__)
@@ -64,7 +65,14 @@ def collect(
     backend = backend or Backend(workers=workers)
     plan = get_plan(config.plan)
     with DatasetLock(out_dir):
-        init_dataset(out_dir, {"config": config.to_dict(), "seed": config.seed, "plan": [i.to_dict() for i in plan]})
+        meta = {"config": config.to_dict(), "seed": config.seed, "plan": [i.to_dict() for i in plan]}
+        stored = init_dataset(out_dir, {**meta, "numbering": NUMBERING_VERSION})
+        limit = max_episodes(0, dataset_numbering(stored))
+        if config.episodes > limit:
+            raise DatasetError(
+                f"{out_dir} holds at most {limit} collected episodes (its episode numbering dates from before "
+                f"rc_testbed's numbering {NUMBERING_VERSION}); collect the rest into a new folder"
+            )
         order = schedule(plan, config.episodes)  # prefix-stable: growing a dataset keeps episodes 0..n-1
         done = finished_episodes(out_dir)
         jobs = [(config, plan[order[i]], i) for i in range(config.episodes) if i not in done]

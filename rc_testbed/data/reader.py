@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rc_testbed.data import schema, windows
+from rc_testbed.data.frames import FrameStore
 from rc_testbed.data.schema import DatasetError
 from rc_testbed.data.view import FULL_FRAME, is_side, prepare_frames, validate_crop
 from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
@@ -123,7 +124,8 @@ def _check_version(path: Path, attrs: dict[str, Any]) -> None:
 class Dataset:
     """Flat in-memory view of a dataset; see module docstring for the order.
 
-    images uint8 (N,H,W,3) or None (load_images=False); labels float32 (N,2)
+    images uint8 (N,H,W,3), a FrameStore indexed the same way (image_cache_mb), or None
+    (load_images=False); labels float32 (N,2)
     [steering, throttle]; executed float32 (N,2); gate bool; episode_id int32;
     car int8; segment int32 (id within the car's episode); segment_start int64;
     mode uint8; speed_mps float32 m/s; pose float32 (N,3) m,m,rad; track float32
@@ -134,7 +136,7 @@ class Dataset:
     meta: dict[str, Any]
     episodes: list[int]
     episode_attrs: dict[int, dict[str, Any]]
-    images: np.ndarray | None
+    images: np.ndarray | FrameStore | None
     labels: np.ndarray
     executed: np.ndarray
     gate: np.ndarray
@@ -183,8 +185,9 @@ def open_dataset(
     *,
     load_images: bool = True,
     crop: Sequence[float] = FULL_FRAME,
+    image_cache_mb: float | None = None,
 ) -> Dataset:
-    """Load a dataset folder into memory.
+    """Load a dataset folder into memory (its images too, unless `image_cache_mb` is given).
 
     image_size: None (as stored), an int (square) or (height, width) in pixels;
     frames are resized with cv2.INTER_AREA while loading.
@@ -192,6 +195,10 @@ def open_dataset(
     (rc_testbed.data.view), as a policy's `crop`; the whole frame by default.
     episodes: iterable of episode indices to load (default: all complete ones).
     load_images: False skips the image columns (fast, for summaries).
+    image_cache_mb: None decodes every frame into one array now; a number gives a
+    `FrameStore` (rc_testbed.data.frames) that decodes frames when they are indexed and
+    keeps at most that many MiB of them, for datasets larger than memory. Either way
+    every image column's checksum is verified here (one streaming pass).
     """
     root = Path(dataset_dir)
     if root.exists() and not root.is_dir():
@@ -235,7 +242,15 @@ def open_dataset(
                 layout.append((path, c, t, tuple(cols["images"].shape[1:3])))
 
     flat = {n: np.concatenate(v) for n, v in parts.items()}
-    images = _load_images(layout, size, crop) if load_images else None
+    images: np.ndarray | FrameStore | None = None
+    if load_images and image_cache_mb is not None:
+        for path, c, t, _ in layout:
+            with _episode_file(path) as (f, _):
+                for _block in _checked_blocks(f[f"{schema.car_group(c)}/images"], t):
+                    pass
+        images = FrameStore(layout, _common_size(layout, size), crop, cache_mb=image_cache_mb)
+    elif load_images:
+        images = _load_images(layout, size, crop)
     return Dataset(
         dataset_dir=root,
         meta=meta,
@@ -263,24 +278,41 @@ def _load_images(
     size: tuple[int, ...] | None,
     crop: Sequence[float] = FULL_FRAME,
 ) -> np.ndarray:
+    h, w = _common_size(layout, size)
+    total = sum(t for _, _, t, _ in layout)
+    # Preallocate once: concatenating per-episode arrays would double peak memory.
+    try:
+        out = np.empty((total, h, w, 3), dtype=np.uint8)
+    except MemoryError:
+        raise DatasetError(
+            f"decoding the dataset's {total} frames at {h}x{w} needs {total * h * w * 3 / 2**30:.1f} GiB, more "
+            "than this process may allocate: stream them instead (rc-testbed train --image-cache-mb 512, "
+            "or open_dataset(..., image_cache_mb=512))"
+        ) from None
+    pos = 0
+    for path, c, t, _ in layout:
+        with _episode_file(path) as (f, _):
+            for s, block in _checked_blocks(f[f"{schema.car_group(c)}/images"], t):
+                out[pos + s : pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
+        pos += t
+    return out
+
+
+def _common_size(layout: list[tuple[Path, int, int, tuple[int, ...]]], size: tuple[int, ...] | None) -> tuple[int, int]:
     shapes = {hw for *_, hw in layout}
     if size is None and len(shapes) > 1:
         raise DatasetError(f"episodes store images of different sizes {sorted(shapes)}; pass image_size")
     h, w = size if size is not None else shapes.pop()
-    total = sum(t for _, _, t, _ in layout)
-    # Preallocate once: concatenating per-episode arrays would double peak memory.
-    out = np.empty((total, h, w, 3), dtype=np.uint8)
-    pos = 0
-    for path, c, t, _ in layout:
-        with _episode_file(path) as (f, _):
-            ds = f[f"{schema.car_group(c)}/images"]
-            expected = _stored_digest(ds)
-            digest = hashlib.sha256()
-            for s in range(0, t, _READ_BLOCK):
-                block = ds[s : min(s + _READ_BLOCK, t)]
-                digest.update(np.ascontiguousarray(block).tobytes())
-                out[pos + s : pos + s + len(block)] = block if size is None else prepare_frames(block, size, crop)
-            if expected is not None and digest.hexdigest() != expected:
-                raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")
-        pos += t
-    return out
+    return int(h), int(w)
+
+
+def _checked_blocks(ds: h5py.Dataset, t: int) -> Iterator[tuple[int, np.ndarray]]:
+    """(start, frames) blocks of an image column; ChecksumMismatch after the last one if they differ from the stored digest."""
+    expected = _stored_digest(ds)
+    digest = hashlib.sha256()
+    for s in range(0, t, _READ_BLOCK):
+        block = ds[s : min(s + _READ_BLOCK, t)]
+        digest.update(np.ascontiguousarray(block).tobytes())
+        yield s, block
+    if expected is not None and digest.hexdigest() != expected:
+        raise schema.ChecksumMismatch(f"column {ds.name!r} fails its checksum")

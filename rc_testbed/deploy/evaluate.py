@@ -29,7 +29,7 @@ from tqdm import tqdm
 from rc_testbed import suite
 from rc_testbed.atomic import remove_stale_temporaries, write_atomic, write_json_atomic, write_text_atomic
 from rc_testbed.backends import Backend, ShippedFile, run_jobs
-from rc_testbed.data.episodes import MAX_COLLECTION_SEED
+from rc_testbed.data.episodes import EVALUATION_SEED_END, MAX_COLLECTION_SEED
 from rc_testbed.deploy.loop import run_episode, timing_summary
 from rc_testbed.deploy.metrics import trial_scores
 from rc_testbed.deploy.policies import cached_policy, load_policy, resolve_checkpoint
@@ -84,6 +84,7 @@ class EvalConfig:
     def __post_init__(self):
         if self.trials < 1:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
+        trial_seed(self.seed, self.trials - 1)  # in the held-out range, or a ValueError now
         for name in ("latency_ms", "compute_ms"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value >= 0):
@@ -94,8 +95,11 @@ class EvalConfig:
 
 
 def trial_seed(seed: int, trial: int) -> int:
+    """Seed of trial `trial` of evaluation seed set `seed`: in [MAX_COLLECTION_SEED, EVALUATION_SEED_END)."""
     if not 0 <= trial < 1000:
         raise ValueError(f"at most 1000 trials per evaluation seed, got trial {trial}")
+    if not 0 <= seed < (EVALUATION_SEED_END - MAX_COLLECTION_SEED) // 1000:
+        raise ValueError(f"evaluation seed must be in [0, 1000), got {seed}")
     return MAX_COLLECTION_SEED + 1000 * seed + trial
 
 

@@ -98,10 +98,14 @@ def split_episodes(episodes, val_fraction: float, seed: int, episode_attrs=None)
     return [e for e in episodes if e not in val], val
 
 
-def load_data(data, input_size: int, crop=FULL_FRAME):
-    """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset."""
+def load_data(data, input_size: int, crop=FULL_FRAME, image_cache_mb: float | None = None):
+    """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset.
+
+    image_cache_mb: None decodes every frame into memory; a number streams frames from
+    the episode files through a cache of that many MiB (rc_testbed.data.frames).
+    """
     if isinstance(data, (str, Path)):
-        return open_dataset(data, image_size=input_size, crop=crop)
+        return open_dataset(data, image_size=input_size, crop=crop, image_cache_mb=image_cache_mb)
     if data.images.shape[1:3] != (input_size, input_size):
         raise ConfigError(
             f"dataset images are {data.images.shape[1:3]} px, the model wants {input_size}; "
@@ -156,10 +160,13 @@ def train(
     resume: bool = False,
     verbose: bool = True,
     on_epoch_end=None,
+    image_cache_mb: float | None = None,
 ) -> dict:
     """Train one policy; returns the metrics written to out_dir/metrics.json.
 
     data: dataset directory (opened at the model's input size) or an opened dataset.
+    image_cache_mb: stream a dataset directory's frames through a cache of this many MiB
+    instead of decoding them all into memory (same batches, same weights).
     on_epoch_end(epoch, record): optional callback after each saved epoch.
     """
     out = Path(out_dir)
@@ -173,7 +180,7 @@ def train(
         # made CPU epochs 10x slower (measured: 0.18 -> 2 s per batch); flush them to 0.
         torch.set_flush_denormal(True)
     pcfg: PolicyConfig = config.policy
-    ds = load_data(data, pcfg.input_size, pcfg.crop)
+    ds = load_data(data, pcfg.input_size, pcfg.crop, image_cache_mb)
 
     # Split by episode; labels come from gated frames only (earlier frames may be inputs).
     train_eps, val_eps = split_episodes(ds.episodes, config.val_fraction, config.seed, ds.episode_attrs)
