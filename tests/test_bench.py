@@ -57,3 +57,21 @@ def test_suite_bench_measures_the_vehicle_interface_against_the_ideal_one():
     paper = figures["suite.two_cars_paper_interface_steps_per_s"]
     assert paper["value"] > 0 and "of the ideal interface's" in paper["note"]
     assert figures["suite.closed_loop_cnn3d_paper_steps_per_s"]["value"] > 0
+
+
+@pytest.mark.slow
+def test_backends_bench_compares_ray_with_the_local_backend_on_loopback():
+    pytest.importorskip("ray", reason="Ray is an optional extra: pip install -e '.[ray]'")
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "bench", "--only", "backends", "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert out.returncode == 0, out.stderr
+    figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
+    assert figures["backends.ray_same_bytes"]["value"] == 1.0  # every Ray run wrote the local bytes
+    for name in ("local_episode_wall_s", "ray_one_node_two_workers_ratio", "ray_two_nodes_two_workers_ratio"):
+        assert figures[f"backends.{name}"]["value"] > 0, name
+    # The network rule is stated with every Ray figure.
+    assert all(("loopback" in f["note"] or "127.0.0.1" in f["note"]) for n, f in figures.items() if "ray" in n)

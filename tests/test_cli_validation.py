@@ -114,7 +114,7 @@ def test_collect_checks_episodes_seconds_workers_seed_and_image_size(tmp_path, c
     out = tmp_path / "ds"
     base = ["collect", "--out", str(out)]
     _refused(capsys, [*base, "--episodes", "0"], "--episodes")
-    _refused(capsys, [*base, "--episodes", "5001"], "--episodes")  # indices from 5000 on are DAgger rounds'
+    _refused(capsys, [*base, "--episodes", "214749"], "--episodes")  # a collection's share of indices (SCHEMA.md)
     _refused(capsys, [*base, "--episode-seconds", "0"], "--episode-seconds")
     _refused(capsys, [*base, "--episode-seconds", "nan"], "--episode-seconds")
     _refused(capsys, [*base, "--episode-seconds", "inf"], "--episode-seconds")
@@ -130,12 +130,12 @@ def test_collect_checks_episodes_seconds_workers_seed_and_image_size(tmp_path, c
 def test_dagger_checks_round_beta_episodes_seconds_workers_and_policy(tmp_path, capsys, text_file):
     base = ["dagger", "--data", str(tmp_path / "ds"), "--policy", str(tmp_path / "p.pt")]
     _refused(capsys, [*base, "--round", "0"], "--round")
-    _refused(capsys, [*base, "--round", "11"], "--round")
+    _refused(capsys, [*base, "--round", "100"], "--round")
     _refused(capsys, [*base, "--beta", "1.5"], "--beta")
     _refused(capsys, [*base, "--beta", "-0.1"], "--beta")
     _refused(capsys, [*base, "--beta", "nan"], "--beta")
     _refused(capsys, [*base, "--episodes", "0"], "--episodes")
-    _refused(capsys, [*base, "--episodes", "501"], "--episodes")
+    _refused(capsys, [*base, "--episodes", "214749"], "--episodes")
     _refused(capsys, [*base, "--episode-seconds", "-1"], "--episode-seconds")
     _refused(capsys, [*base, "--workers", "0"], "--workers")
     _refused(

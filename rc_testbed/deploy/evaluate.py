@@ -145,16 +145,19 @@ def evaluate(
     backend = backend or Backend(workers=config.workers)
     in_process = policy is not None or (backend.kind == "local" and (backend.workers <= 1 or config.trials == 1))
     is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
+    # The policy is loaded (or read for shipping) before the bar: a bad spec is one clean line.
+    if in_process:
+        policy = policy or load_policy(policy_spec, device=config.device)
+    else:
+        shipped = None if policy_spec == "expert" else ShippedFile.read(resolve_checkpoint(policy_spec))
     bar = tqdm(total=config.trials, desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr)
     outcomes: dict[int, TrialOutcome] = {}
     if in_process:
-        policy = policy or load_policy(policy_spec, device=config.device)
         for trial in range(config.trials):
             outcomes[trial] = run_trial(policy, config, trial)
             _write_trial_video(out_dir, outcomes[trial])
             bar.update(1)
     else:
-        shipped = None if policy_spec == "expert" else ShippedFile.read(resolve_checkpoint(policy_spec))
         jobs = [(policy_spec, config, trial) for trial in range(config.trials)]
         for outcome in run_jobs(_trial_job, jobs, backend, shipped):
             outcomes[outcome.trial] = outcome
