@@ -110,3 +110,27 @@ def test_trials_in_worker_processes_score_exactly_as_in_one(tmp_path):
     assert two["per_trial"] == one["per_trial"]  # same seeds, same order, same scores
     assert two["policy"] == one["policy"] == "expert"
     assert two["config"]["workers"] == 2
+
+
+@pytest.mark.slow
+def test_a_set_of_evaluations_run_together_scores_each_as_alone(tmp_path):
+    """evaluate_many (the robustness matrix's path) pools every run's trials yet writes each run as evaluate() would."""
+    from rc_testbed.backends import Backend
+    from rc_testbed.deploy.evaluate import EvalRun, evaluate_many
+    from rc_testbed.paths import SHIPPED_POLICY
+
+    configs = [
+        # Worker processes on both sides: a network's CPU arithmetic depends on torch's thread count.
+        EvalConfig(task="overtake_corner", trials=2, trial_seconds=2.0, video_trial=None, workers=2),
+        EvalConfig(task="lane_keep", trials=3, trial_seconds=2.0, video_trial=None, latency_ms=60.0, workers=2),
+    ]
+    specs = ["expert", str(SHIPPED_POLICY)]
+    alone = [evaluate(s, c, tmp_path / f"alone_{i}", progress=False) for i, (s, c) in enumerate(zip(specs, configs))]
+    finished = []
+    runs = [EvalRun(s, c, tmp_path / f"set_{i}") for i, (s, c) in enumerate(zip(specs, configs))]
+    together = evaluate_many(runs, False, Backend(workers=2), on_finished=lambda i, _: finished.append(i))
+    assert sorted(finished) == [0, 1]
+    for i, (one, pooled) in enumerate(zip(alone, together)):
+        assert pooled["per_trial"] == one["per_trial"] and pooled["policy"] == one["policy"]
+        assert json.loads((tmp_path / f"set_{i}" / "results.json").read_text())["per_trial"] == one["per_trial"]
+        assert (tmp_path / f"set_{i}" / "trajectories.png").exists()

@@ -123,7 +123,7 @@ def test_summarise_and_markdown_put_policy_expert_and_paper_side_by_side():
 
 @pytest.fixture
 def fake_evaluate(monkeypatch):
-    """Replace evaluate() by one that writes a results.json with its config; records the calls."""
+    """Replace evaluate_many() by one that writes a results.json per run with its config; records the runs."""
     if "interface" not in EvalConfig.__dataclass_fields__:
         # Until EvalConfig gains the interface fields, stand in a subclass that has them.
         future = dataclasses.make_dataclass(
@@ -139,15 +139,21 @@ def fake_evaluate(monkeypatch):
         monkeypatch.setattr(robustness, "EvalConfig", future)
     calls = []
 
-    def evaluate(spec, config, out_dir, progress=True, backend=None):
-        calls.append((spec, config))
-        successes = config.trials if spec == "expert" else config.trials // 2
-        results = {**_results(successes, config.trials), "config": config.to_dict()}
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "results.json").write_text(json.dumps(results))
-        return results
+    def evaluate_many(runs, progress=True, backend=None, on_finished=None, desc=""):
+        finished = []
+        for i, run in enumerate(runs):
+            spec, config = run.policy_spec, run.config
+            calls.append((spec, config))
+            successes = config.trials if spec == "expert" else config.trials // 2
+            results = {**_results(successes, config.trials), "config": config.to_dict()}
+            run.out_dir.mkdir(parents=True, exist_ok=True)
+            (run.out_dir / "results.json").write_text(json.dumps(results))
+            finished.append(results)
+            if on_finished is not None:
+                on_finished(i, results)
+        return finished
 
-    monkeypatch.setattr(robustness, "evaluate", evaluate)
+    monkeypatch.setattr(robustness, "evaluate_many", evaluate_many)
     return calls
 
 

@@ -208,3 +208,23 @@ EOF
     assert done.returncode == 0, loopback.explain(done)
     line = done.stdout.split("gpu task:")[1]
     assert "llvmpipe" not in line.lower() and "None" not in line.split(",")[0]
+
+
+def test_the_shared_value_goes_to_the_object_store_once_for_every_task():
+    """A checkpoint is sent once per round or evaluation: one ray.put, then only small task arguments."""
+    script = """
+python - <<'EOF'
+import ray
+from rc_testbed.backends import Backend, run_jobs
+
+puts = []
+real_put = ray.put
+ray.put = lambda value, **kw: (puts.append(value), real_put(value, **kw))[1]
+shared = b"w" * (20 << 20)  # a 20 MiB "checkpoint"
+results = sorted(run_jobs(lambda job, blob: (job, len(blob)), range(8), Backend("ray", workers=2), shared))
+print("results", results == [(k, 20 << 20) for k in range(8)], "puts", len(puts), puts[0] is shared)
+EOF
+"""
+    done = loopback.run(script, timeout_s=300)
+    assert done.returncode == 0, loopback.explain(done)
+    assert "results True puts 1 True" in done.stdout, loopback.explain(done)

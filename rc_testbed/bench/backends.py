@@ -89,7 +89,7 @@ def run(quick: bool = False) -> list[Figure]:
             "backends.ray_same_bytes",
             float(t["same_bytes"]),
             "bool",
-            "1: every Ray run wrote the local backend's episode files byte for byte",
+            f"1: every Ray run wrote the local backend's episode files byte for byte; {where}",
         ),
     ]
 

@@ -19,6 +19,7 @@ import hashlib
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -138,32 +139,86 @@ def evaluate(
     object given here always runs in this process. The scores do not depend on where
     the trials ran.
     """
+    run = EvalRun(policy_spec, config, Path(out_dir))
+    return evaluate_many([run], progress, backend, policy=policy, desc=f"evaluate {config.task}")[0]
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(out_dir)  # what a killed run left half-written
-    backend = backend or Backend(workers=config.workers)
-    in_process = policy is not None or (backend.kind == "local" and (backend.workers <= 1 or config.trials == 1))
+
+@dataclass(frozen=True)
+class EvalRun:
+    """One evaluation of a set run together: a policy spec, its config and its output folder."""
+
+    policy_spec: str
+    config: EvalConfig
+    out_dir: Path
+
+
+def evaluate_many(
+    runs: list[EvalRun],
+    progress: bool = True,
+    backend: Backend | None = None,
+    policy=None,
+    on_finished: Callable[[int, dict], None] | None = None,
+    desc: str = "evaluate",
+) -> list[dict]:
+    """Every run's trials as one set of jobs (workers stay busy across runs); returns each run's results.
+
+    A run's files are written as soon as its last trial is in, and `on_finished(i, results)`
+    is called then, so an interrupted set keeps every finished run. `backend` defaults to
+    the first config's `workers` local processes; every distinct checkpoint is sent to the
+    workers once for the whole set. A `policy` object drives every run, in this process.
+    """
+    if not runs:
+        return []
+    backend = backend or Backend(workers=runs[0].config.workers)
+    total = sum(run.config.trials for run in runs)
+    for run in runs:
+        run.out_dir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(run.out_dir)  # what a killed run left half-written
+    in_process = policy is not None or (backend.kind == "local" and (backend.workers <= 1 or total == 1))
+    # Policies are loaded (or read for shipping) before the bar: a bad spec is one clean line.
+    specs = sorted({run.policy_spec for run in runs})
+    loaded: dict[str, Any] = {}
+    shipped: dict[str, ShippedFile] = {}
+    if in_process:
+        devices = {run.policy_spec: run.config.device for run in runs}
+        loaded = {spec: policy or load_policy(spec, device=devices[spec]) for spec in specs}
+    else:
+        shipped = {spec: ShippedFile.read(resolve_checkpoint(spec)) for spec in specs if spec != "expert"}
+    bar = tqdm(total=total, desc=desc, disable=not progress, file=sys.stderr)
+    outcomes: list[dict[int, TrialOutcome]] = [{} for _ in runs]
+    results: list[dict | None] = [None] * len(runs)
+
+    def arrived(outcome: TrialOutcome) -> None:
+        run = runs[outcome.run]
+        _write_trial_video(run.out_dir, outcome)
+        outcomes[outcome.run][outcome.trial] = outcome
+        bar.update(1)
+        if len(outcomes[outcome.run]) == run.config.trials:
+            finished = results[outcome.run] = _finish(run, outcomes[outcome.run])
+            outcomes[outcome.run] = {}  # traces are large: keep only the results
+            if on_finished is not None:
+                on_finished(outcome.run, finished)
+
+    try:
+        if in_process:
+            for i, run in enumerate(runs):
+                for trial in range(run.config.trials):
+                    outcome = run_trial(loaded[run.policy_spec], run.config, trial)
+                    outcome.run = i
+                    arrived(outcome)
+        else:
+            jobs = [(i, run.policy_spec, run.config, k) for i, run in enumerate(runs) for k in range(run.config.trials)]
+            for outcome in run_jobs(_trial_job, jobs, backend, shipped):
+                arrived(outcome)
+    finally:
+        bar.close()
+    return [r for r in results if r is not None]
+
+
+def _finish(run: EvalRun, outcomes: dict[int, TrialOutcome]) -> dict:
+    """Aggregate a run's trials and write its results.json, table.md and trajectories.png."""
+    config, out_dir = run.config, run.out_dir
     is_overtake = suite.SCENARIOS[("track", config.task)]["kind"] == "overtake"
-    # The policy is loaded (or read for shipping) before the bar: a bad spec is one clean line.
-    if in_process:
-        policy = policy or load_policy(policy_spec, device=config.device)
-    else:
-        shipped = None if policy_spec == "expert" else ShippedFile.read(resolve_checkpoint(policy_spec))
-    bar = tqdm(total=config.trials, desc=f"evaluate {config.task}", disable=not progress, file=sys.stderr)
-    outcomes: dict[int, TrialOutcome] = {}
-    if in_process:
-        for trial in range(config.trials):
-            outcomes[trial] = run_trial(policy, config, trial)
-            _write_trial_video(out_dir, outcomes[trial])
-            bar.update(1)
-    else:
-        jobs = [(policy_spec, config, trial) for trial in range(config.trials)]
-        for outcome in run_jobs(_trial_job, jobs, backend, shipped):
-            outcomes[outcome.trial] = outcome
-            _write_trial_video(out_dir, outcome)
-            bar.update(1)
-    bar.close()
     ordered = [outcomes[trial] for trial in range(config.trials)]
     rows = [outcome.row for outcome in ordered]
     traces = [outcome.trace for outcome in ordered]
@@ -173,7 +228,7 @@ def evaluate(
     # any per-episode randomisation of it.
     nominal = suite.make_config("track", config.task, task_kwargs(config, needs_pixels=False)).common.interface
     results["vehicle_interface"] = {**nominal.to_dict(), "mean_delay_ms": 1000 * nominal.mean_delay_s()}
-    results["policy_file"] = policy_file_identity(policy_spec)
+    results["policy_file"] = policy_file_identity(run.policy_spec)
     # Atomic: a run killed while writing leaves no half-written results for a resume to trip on.
     write_text_atomic(out_dir / "table.md", markdown_table([results]))
     write_json_atomic(out_dir / "results.json", results)
@@ -199,6 +254,7 @@ class TrialOutcome:
     track: Any
     policy_name: str
     video: bytes | None = None
+    run: int = 0  # which run of an `evaluate_many` set
 
 
 def run_trial(policy, config: EvalConfig, trial: int) -> TrialOutcome:
@@ -241,13 +297,14 @@ def _write_trial_video(out_dir: Path, outcome: TrialOutcome) -> None:
         outcome.video = None
 
 
-def _trial_job(job, shipped: ShippedFile | None) -> TrialOutcome:
+def _trial_job(job, shipped: dict[str, ShippedFile]) -> TrialOutcome:
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    spec, config, trial = job
-    local_spec = spec if shipped is None else str(shipped.local_path())
-    policy = cached_policy(local_spec, device=config.device)
-    return run_trial(policy, config, trial)
+    run, spec, config, trial = job
+    local_spec = str(shipped[spec].local_path()) if spec in shipped else spec
+    outcome = run_trial(cached_policy(local_spec, device=config.device), config, trial)
+    outcome.run = run
+    return outcome
 
 
 def aggregate(

@@ -1,6 +1,7 @@
 """Robustness protocol: one policy (and the expert) over a matrix of vehicle interfaces, delays and randomisation.
 
-Each cell of the matrix is one `evaluate()` run (default 20 trials) of a track
+Each cell of the matrix is one evaluation (default 20 trials; all remaining cells' trials
+run as one set of jobs, `deploy.evaluate.evaluate_many`) of a track
 task under one condition: the ideal interface, the paper's nominal interface
 profile, the paper profile with its mean camera-to-wheel delay set to 0..100 ms,
 or one randomisation group (appearance, camera, dynamics, actuators, or all).
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from rc_testbed.atomic import write_json_atomic, write_text_atomic
 from rc_testbed.backends import Backend, session
-from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, evaluate, policy_file_identity
+from rc_testbed.deploy.evaluate import PAPER_TABLE_II, EvalConfig, EvalRun, evaluate_many, policy_file_identity
 from rc_testbed.deploy.stats import format_rate, wilson_interval
 
 logger = logging.getLogger(__name__)
@@ -170,11 +171,26 @@ def run_robustness(
                 jobs.append((spec, cell, wanted, folder))
     write_json_atomic(top_path, top)
     backend = backend or Backend(workers=config.workers)
+    runs = [EvalRun(spec, wanted, folder) for spec, _, wanted, folder in jobs]
+    done_cells = [0]
+
+    def finished(i: int, cell_results: dict) -> None:
+        spec, cell = jobs[i][0], jobs[i][1]
+        results[(policy_label(spec), cell)] = cell_results
+        done_cells[0] += 1
+        logger.info(
+            "[robustness %d/%d] %s on %s: %d/%d",
+            done_cells[0],
+            len(jobs),
+            policy_label(spec),
+            cell.name,
+            cell_results["successes"],
+            cell_results["trials"],
+        )
+
+    # Every remaining cell's trials are one set of jobs: the workers never wait for a cell to end.
     with session(backend):
-        for i, (spec, cell, wanted, folder) in enumerate(jobs, 1):
-            if progress:
-                logger.info("[robustness %d/%d] %s on %s", i, len(jobs), policy_label(spec), cell.name)
-            results[(policy_label(spec), cell)] = evaluate(spec, wanted, folder, progress=progress, backend=backend)
+        evaluate_many(runs, progress, backend, on_finished=finished, desc=f"robustness ({len(jobs)} cells)")
     rows = summarise({key: results[key] for key in ((policy_label(spec), cell) for spec in policies for cell in cells)})
     report = {"policy": policy_spec, "config": config.to_dict(), "rows": rows}
     write_json_atomic(out_dir / "robustness.json", report)
