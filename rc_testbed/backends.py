@@ -105,14 +105,18 @@ def _call_with_shared(call: tuple[Callable, Any]) -> Any:
 
 
 def _run_pool(work, jobs: list, workers: int, shared: Any) -> Iterator:
-    with worker_pool(
+    pool = worker_pool(
         min(workers, len(jobs)), maxtasksperchild=LOCAL_MAX_TASKS_PER_CHILD, setup=_set_shared, setup_args=(shared,)
-    ) as pool:
-        try:
-            yield from pool.imap_unordered(_call_with_shared, [(work, job) for job in jobs])
-        except BaseException:
-            pool.terminate()
-            raise
+    )
+    try:
+        yield from pool.imap_unordered(_call_with_shared, [(work, job) for job in jobs])
+    except BaseException:
+        pool.terminate()
+        raise
+    # Not `with pool` (which terminates): terminating a pool whose workers were just
+    # recycled (maxtasksperchild) could wait forever on its task queue's lock.
+    pool.close()
+    pool.join()
 
 
 # ----------------------------------------------------------------------------- Ray

@@ -8,13 +8,19 @@ not safe). Two things a plain pool gets wrong for a command-line tool:
   handles it, terminates them.
 - A parent killed with SIGKILL leaves its workers running to the end of their
   episode and failing on the broken result pipe; on Linux each worker asks the
-  kernel (prctl PR_SET_PDEATHSIG) for SIGTERM the moment its parent dies. Elsewhere
-  it watches its parent's PID from a daemon thread.
+  kernel (prctl PR_SET_PDEATHSIG) for a signal the moment its parent dies, and exits
+  on it. Elsewhere it watches its parent's PID from a daemon thread. The kernel sends
+  that signal when the *thread* that started the worker ends, too: the pool starts
+  replacement workers (maxtasksperchild) from a helper thread that ends when the pool
+  closes, so the worker exits only when its parent process is really gone. (A plain
+  SIGTERM there once killed idle replacements holding the pool's queue lock, and the
+  parent then waited forever to terminate the pool.)
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import multiprocessing
 import os
 import signal
@@ -24,6 +30,7 @@ import time
 from collections.abc import Callable
 
 _PR_SET_PDEATHSIG = 1
+_PARENT_DEATH_SIGNAL = signal.SIGUSR1  # not SIGTERM: Pool.terminate() sends that one and must win
 _PARENT_POLL_S = 1.0
 
 
@@ -50,6 +57,7 @@ def _init_worker(parent_pid: int, setup: Callable[..., None] | None = None, setu
     if setup is not None:
         setup(*setup_args)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(_PARENT_DEATH_SIGNAL, functools.partial(_on_parent_death_signal, parent_pid))
     if not _ask_kernel_for_sigterm_on_parent_death():
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     # The parent may have died before the request above took effect.
@@ -62,9 +70,14 @@ def _ask_kernel_for_sigterm_on_parent_death() -> bool:
         return False
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+        return libc.prctl(_PR_SET_PDEATHSIG, int(_PARENT_DEATH_SIGNAL), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
+
+
+def _on_parent_death_signal(parent_pid: int, signum: int, frame: object) -> None:
+    if os.getppid() != parent_pid:  # the parent process is gone, not just the thread that started us
+        os._exit(0)
 
 
 def _watch_parent(parent_pid: int) -> None:

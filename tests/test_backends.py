@@ -90,3 +90,24 @@ def test_ray_options_without_the_ray_backend_are_refused(tmp_path):
     )
     assert done.returncode == 2 and "need --backend ray" in done.stderr
     assert not Path(tmp_path / "e" / "results.json").exists()
+
+
+@pytest.mark.slow
+def test_a_network_evaluation_whose_workers_are_recycled_finishes(tmp_path):
+    """19 cells on 2 workers: each worker is replaced after LOCAL_MAX_TASKS_PER_CHILD trials by the
+    pool's helper thread. The kernel's parent-death signal fires when that thread ends; as SIGTERM it
+    killed idle replacements (torch loaded) holding the pool's queue lock, and the command then hung
+    forever after its last cell (3 runs out of 3)."""
+    from rc_testbed.paths import SHIPPED_POLICY
+
+    out = tmp_path / "rob"
+    args = ["evaluate", "--protocol", "robustness", "--quick", "--no-expert", "--trials", "1", "--trial-seconds", "2"]
+    done = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", *args, "--policy", str(SHIPPED_POLICY), "--out", str(out)]
+        + ["--workers", "2", "-q"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "robustness.json").exists()
