@@ -111,3 +111,15 @@ def test_a_network_evaluation_whose_workers_are_recycled_finishes(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert (out / "robustness.json").exists()
+
+
+def test_the_ray_address_comes_from_the_flag_then_ray_address_else_a_local_instance(monkeypatch):
+    from rc_testbed.backends import ray_address
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    assert ray_address(Backend(kind="ray")) is None  # a local instance on 127.0.0.1
+    monkeypatch.setenv("RAY_ADDRESS", "10.0.0.5:6379")
+    assert ray_address(Backend(kind="ray")) == "10.0.0.5:6379"
+    assert ray_address(Backend(kind="ray", ray_address="head:6379")) == "head:6379"
+    monkeypatch.setenv("RAY_ADDRESS", "")
+    assert ray_address(Backend(kind="ray")) is None
