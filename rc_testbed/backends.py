@@ -72,10 +72,18 @@ class Backend:
         return asdict(self)
 
 
-def run_jobs(work: Callable[[Any, Any], Any], jobs: Iterable, backend: Backend, shared: Any = None) -> Iterator:
+def run_jobs(
+    work: Callable[[Any, Any], Any],
+    jobs: Iterable,
+    backend: Backend,
+    shared: Any = None,
+    recycle_after: int | None = LOCAL_MAX_TASKS_PER_CHILD,
+) -> Iterator:
     """`work(job, shared)` for every job, yielded in completion order (see the module docstring).
 
-    `work` must be a module-level function (workers import it by name).
+    `work` must be a module-level function (workers import it by name). `recycle_after`:
+    jobs after which a local worker process is replaced (None: never; a worker that
+    loads a network each time it starts is better kept).
     """
     jobs = list(jobs)
     if not jobs:
@@ -86,7 +94,7 @@ def run_jobs(work: Callable[[Any, Any], Any], jobs: Iterable, backend: Backend, 
         for job in jobs:
             yield work(job, shared)
     else:
-        yield from _run_pool(work, jobs, backend.workers, shared)
+        yield from _run_pool(work, jobs, backend.workers, shared, recycle_after)
 
 
 # ----------------------------------------------------------------------------- local processes
@@ -104,10 +112,8 @@ def _call_with_shared(call: tuple[Callable, Any]) -> Any:
     return work(job, _WORKER_SHARED)
 
 
-def _run_pool(work, jobs: list, workers: int, shared: Any) -> Iterator:
-    pool = worker_pool(
-        min(workers, len(jobs)), maxtasksperchild=LOCAL_MAX_TASKS_PER_CHILD, setup=_set_shared, setup_args=(shared,)
-    )
+def _run_pool(work, jobs: list, workers: int, shared: Any, recycle_after: int | None) -> Iterator:
+    pool = worker_pool(min(workers, len(jobs)), maxtasksperchild=recycle_after, setup=_set_shared, setup_args=(shared,))
     try:
         yield from pool.imap_unordered(_call_with_shared, [(work, job) for job in jobs])
     except BaseException:

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from rc_testbed.backends import Backend, ShippedFile, run_jobs
+from rc_testbed.data import open_dataset
 from rc_testbed.errors import ConfigError
 
 
@@ -93,24 +94,30 @@ def test_ray_options_without_the_ray_backend_are_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_network_evaluation_whose_workers_are_recycled_finishes(tmp_path):
-    """19 cells on 2 workers: each worker is replaced after LOCAL_MAX_TASKS_PER_CHILD trials by the
-    pool's helper thread. The kernel's parent-death signal fires when that thread ends; as SIGTERM it
-    killed idle replacements (torch loaded) holding the pool's queue lock, and the command then hung
-    forever after its last cell (3 runs out of 3)."""
+def test_a_pool_of_network_workers_that_are_recycled_finishes(tmp_path):
+    """A DAgger round of 20 episodes on 2 workers: each worker is replaced after
+    LOCAL_MAX_TASKS_PER_CHILD episodes by the pool's helper thread. The kernel's parent-death
+    signal fires when that thread ends; as SIGTERM it killed idle replacements (torch loaded)
+    holding the pool's queue lock, and the command then hung forever after its last job (a
+    network evaluation so recycled hung 3 runs out of 3)."""
+    from rc_testbed.backends import LOCAL_MAX_TASKS_PER_CHILD
     from rc_testbed.paths import SHIPPED_POLICY
 
-    out = tmp_path / "rob"
-    args = ["evaluate", "--protocol", "robustness", "--quick", "--no-expert", "--trials", "1", "--trial-seconds", "2"]
+    data = tmp_path / "ds"
+    rc = [sys.executable, "-m", "rc_testbed"]
+    base = ["--episode-seconds", "0.4", "--plan", "laps", "--no-progress", "-q"]
+    collected = subprocess.run([*rc, "collect", "--out", str(data), "--episodes", "2", *base], capture_output=True)
+    assert collected.returncode == 0, collected.stderr
+    episodes = str(2 * LOCAL_MAX_TASKS_PER_CHILD + 4)
     done = subprocess.run(
-        [sys.executable, "-m", "rc_testbed", *args, "--policy", str(SHIPPED_POLICY), "--out", str(out)]
-        + ["--workers", "2", "-q"],
+        [*rc, "dagger", "--data", str(data), "--policy", str(SHIPPED_POLICY), "--episodes", episodes, *base]
+        + ["--workers", "2"],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (out / "robustness.json").exists()
+    assert len(open_dataset(data, load_images=False).episodes) == 2 + int(episodes)
 
 
 def test_the_ray_address_comes_from_the_flag_then_ray_address_else_a_local_instance(monkeypatch):

@@ -208,7 +208,8 @@ def evaluate_many(
                     arrived(outcome)
         else:
             jobs = [(i, run.policy_spec, run.config, k) for i, run in enumerate(runs) for k in range(run.config.trials)]
-            for outcome in run_jobs(_trial_job, jobs, backend, shipped):
+            # Workers are kept for the whole set: each would load the network again when replaced.
+            for outcome in run_jobs(_trial_job, jobs, backend, shipped, recycle_after=None):
                 arrived(outcome)
     finally:
         bar.close()
