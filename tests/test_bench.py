@@ -7,16 +7,22 @@ import sys
 import pytest
 
 
+def _bench(area: str, timeout: int) -> subprocess.CompletedProcess:
+    """`rc-testbed bench --only AREA --quick --json`, which must succeed."""
+    out = subprocess.run(
+        [sys.executable, "-m", "rc_testbed", "bench", "--only", area, "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert out.returncode == 0, out.stderr
+    return out
+
+
 @pytest.mark.render
 @pytest.mark.slow
 def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
-    out = subprocess.run(
-        [sys.executable, "-m", "rc_testbed", "bench", "--only", "fisheye", "--quick", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr
+    out = _bench("fisheye", timeout=300)
     figures = json.loads(out.stdout)
     by_name = {f["name"]: f["value"] for f in figures["figures"]}
     for name in ("fisheye.pinhole_fps", "fisheye.one_mount_fps", "fisheye.two_mounts_fps", "fisheye.cost_ratio"):
@@ -46,13 +52,7 @@ def test_fisheye_bench_prints_its_figures_with_the_threaded_baseline():
 @pytest.mark.render
 @pytest.mark.slow
 def test_suite_bench_measures_the_vehicle_interface_against_the_ideal_one():
-    out = subprocess.run(
-        [sys.executable, "-m", "rc_testbed", "bench", "--only", "suite", "--quick", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert out.returncode == 0, out.stderr
+    out = _bench("suite", timeout=600)
     figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
     paper = figures["suite.two_cars_paper_interface_steps_per_s"]
     assert paper["value"] > 0 and "of the ideal interface's" in paper["note"]
@@ -62,13 +62,7 @@ def test_suite_bench_measures_the_vehicle_interface_against_the_ideal_one():
 @pytest.mark.slow
 def test_backends_bench_compares_ray_with_the_local_backend_on_loopback():
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install -e '.[ray]'")
-    out = subprocess.run(
-        [sys.executable, "-m", "rc_testbed", "bench", "--only", "backends", "--quick", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert out.returncode == 0, out.stderr
+    out = _bench("backends", timeout=900)
     figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
     assert figures["backends.ray_same_bytes"]["value"] == 1.0  # every Ray run wrote the local bytes
     for name in ("local_episode_wall_s", "ray_one_node_two_workers_ratio", "ray_two_nodes_two_workers_ratio"):

@@ -87,9 +87,8 @@ def backend_from_args(args):
     """The `rc_testbed.backends.Backend` the flags ask for; one-line errors, Ray checked up front."""
     from rc_testbed.backends import Backend, import_ray
 
-    if args.backend == "local" and (args.ray_address or args.gpus_per_task):
-        raise RCTestbedError("--ray-address and --gpus-per-task need --backend ray")
-    if not (args.gpus_per_task == args.gpus_per_task and 0 <= args.gpus_per_task <= 64):
+    # Backend checks the combination itself (a ConfigError: one line); only the flag's range is the CLI's.
+    if not 0 <= args.gpus_per_task <= 64:  # NaN fails too
         raise RCTestbedError(f"--gpus-per-task must be in [0, 64], got {args.gpus_per_task}")
     if args.backend == "ray":
         import_ray()  # not installed: says how, before any work starts

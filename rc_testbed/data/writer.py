@@ -261,15 +261,21 @@ def write_episode_file(dataset_dir: StrPath, index: int, payload: bytes, *, over
     FileExistsError if the episode exists and not `overwrite`; DiskFull (one line, no
     temporary left) when it does not fit.
     """
+    final = _target(dataset_dir, index, overwrite)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    ensure_free_space(final, len(payload) + (1 << 20))
+    write_atomic(final, lambda tmp: _write_bytes(tmp, payload))
+    return final
+
+
+def _target(dataset_dir: StrPath, index: int, overwrite: bool) -> Path:
+    """Where episode `index` goes; ValueError, DatasetError or FileExistsError when it may not be written."""
     if int(index) < 0:
         raise ValueError(f"episode index must be >= 0, got {index}")
     read_meta(dataset_dir)  # init_dataset must have run: every episode belongs to a described dataset
     final = episode_path(dataset_dir, index)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} exists; skip it (see finished_episodes) or pass overwrite=True")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    ensure_free_space(final, len(payload) + (1 << 20))
-    write_atomic(final, lambda tmp: _write_bytes(tmp, payload))
     return final
 
 
@@ -295,9 +301,5 @@ def write_episode(
     Raises ValueError naming the offending column before anything is written,
     FileExistsError if the episode exists and not `overwrite`.
     """
-    read_meta(dataset_dir)
-    if episode_path(dataset_dir, index).exists() and not overwrite:
-        raise FileExistsError(
-            f"{episode_path(dataset_dir, index)} exists; skip it (see finished_episodes) or pass overwrite=True"
-        )
+    _target(dataset_dir, index, overwrite)  # refuse before the costly encoding
     return write_episode_file(dataset_dir, index, encode_episode(index, cars, state, attrs), overwrite=overwrite)
