@@ -58,6 +58,9 @@ def _init_worker(parent_pid: int, setup: Callable[..., None] | None = None, setu
         setup(*setup_args)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(_PARENT_DEATH_SIGNAL, functools.partial(_on_parent_death_signal, parent_pid))
+    # The result pipe breaks a moment before the signal arrives: a worker then sending its
+    # result would print a BrokenPipe traceback. Once the parent is gone, stderr ends the worker.
+    sys.stderr = _EndWhenOrphaned(sys.stderr, parent_pid)
     if not _ask_kernel_for_sigterm_on_parent_death():
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     # The parent may have died before the request above took effect.
@@ -73,6 +76,21 @@ def _ask_kernel_for_sigterm_on_parent_death() -> bool:
         return libc.prctl(_PR_SET_PDEATHSIG, int(_PARENT_DEATH_SIGNAL), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
+
+
+class _EndWhenOrphaned:
+    """A stream that exits the process quietly instead of writing once the parent has died."""
+
+    def __init__(self, stream, parent_pid: int):
+        self._stream, self._parent_pid = stream, parent_pid
+
+    def write(self, text: str) -> int:
+        if os.getppid() != self._parent_pid:
+            os._exit(0)
+        return self._stream.write(text)
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
 
 
 def _on_parent_death_signal(parent_pid: int, signum: int, frame: object) -> None:
