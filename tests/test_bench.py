@@ -69,3 +69,15 @@ def test_backends_bench_compares_ray_with_the_local_backend_on_loopback():
         assert figures[f"backends.{name}"]["value"] > 0, name
     # The network rule is stated with every Ray figure.
     assert all(("loopback" in f["note"] or "127.0.0.1" in f["note"]) for n, f in figures.items() if "ray" in n)
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_teleop_bench_splits_the_tick_into_simulation_rendering_and_the_rest():
+    pytest.importorskip("pygame", reason="the teleop bench needs pygame (extra teleop)")
+    out = _bench("teleop", timeout=300)
+    figures = {f["name"]: f["value"] for f in json.loads(out.stdout)["figures"]}
+    for name in ("simulation_ms_per_tick", "chase_render_ms_per_tick", "other_ms_per_tick", "other_ms_p95"):
+        assert figures[f"teleop.{name}"] > 0, name
+    assert figures["teleop.other_ms_p95"] >= figures["teleop.other_ms_per_tick"] * 0.5
+    assert "Hello from the pygame community" not in out.stdout + out.stderr

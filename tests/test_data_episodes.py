@@ -87,3 +87,24 @@ def test_a_new_dataset_records_its_numbering_and_a_legacy_one_is_capped(tmp_path
     new = tmp_path / "new"
     collect(new, CollectConfig(plan="laps", episodes=1, episode_seconds=0.2, image_size=16), progress=False)
     assert json.loads((new / "dataset.json").read_text())["numbering"] == 2
+
+
+def test_human_episodes_have_their_own_indices_and_seeds_apart_from_collection_and_evaluation():
+    from rc_testbed.data import episodes as ep
+
+    first, last = ep.human_episode_index(0), ep.human_episode_index(ep.EPISODES_PER_SOURCE - 1)
+    assert first == 100_000_000 and ep.source_of_index(first) == ep.source_of_index(last) == ep.HUMAN_SOURCE
+    assert not ep.is_collected(first)
+    rounds_end = ep.dagger_episode_index(ep.MAX_ROUNDS, ep.EPISODES_PER_SOURCE - 1)
+    assert first > rounds_end
+    seeds = {ep.human_episode_seed(k) for k in (0, 1, ep.EPISODES_PER_SOURCE - 1)}
+    assert len(seeds) == 3
+    assert (
+        min(seeds) >= ep.EVALUATION_SEED_END and max(seeds) < ep.EXTENDED_SEED_BASE
+    )  # neither evaluation nor collection
+    with pytest.raises(ValueError, match="human episode k"):
+        ep.human_episode_index(ep.EPISODES_PER_SOURCE)
+    # The stored record decides: a teleop session's config names it human, whatever the index.
+    assert ep.episode_source(5, {"config": {"teleop": {"task": "lane_keep"}}}) == ep.HUMAN_SOURCE
+    assert ep.episode_source(first) == ep.HUMAN_SOURCE
+    assert [ep.source_name(s) for s in (0, 3, ep.HUMAN_SOURCE)] == ["collected", "dagger_round_3", "human"]

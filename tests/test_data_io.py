@@ -300,3 +300,16 @@ def test_a_second_writer_is_refused_with_the_holders_pid_and_a_dead_holder_leave
         holder.kill()
         holder.wait()
     DatasetLock(tmp_path).acquire().release()
+
+
+def test_the_summary_counts_frames_per_driver_and_names_episodes_recorded_before_drivers_were_stored(tmp_path):
+    from rc_testbed.data import format_summary, summarize
+    from rc_testbed.data.summary import UNNAMED_DRIVER
+    from rc_testbed.data.synthetic import make_synthetic_dataset
+
+    root = make_synthetic_dataset(tmp_path / "ds", episodes=2, frames=20, image_size=16)
+    summary = summarize(root)
+    assert summary["drivers"] == {
+        UNNAMED_DRIVER: {"episodes": 4, "frames": 80, "gated_frames": summary["gated_frames"]}
+    }
+    assert "driver (per car stream)" in format_summary(summary)

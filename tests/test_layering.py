@@ -17,11 +17,12 @@ PACKAGE = Path(__file__).resolve().parent.parent / "rc_testbed"
 LAYERS: list[set[str]] = [
     {"__init__", "errors", "atomic", "config", "logs", "paths", "gl", "workers", "backends", "assets", "tasks"},
     {"data", "world", "fisheye"},
+    {"export"},  # datasets to other tools' formats (and LeRobot exports back to a Dataset)
     {"drivers"},
     {"suite"},
     {"policy"},
     {"collect"},
-    {"deploy", "dqn"},
+    {"deploy", "dqn", "teleop"},
     {"pipeline"},
     {"bench"},
     {"cli"},

@@ -28,7 +28,14 @@ import numpy as np
 
 from rc_testbed import suite
 from rc_testbed.backends import Backend, ShippedFile
-from rc_testbed.collect.episode import CollectConfig, drive_episode, episode_attrs, make_drivers, scenario
+from rc_testbed.collect.episode import (
+    CollectConfig,
+    drive_episode,
+    driver_names,
+    episode_attrs,
+    make_drivers,
+    scenario,
+)
 from rc_testbed.collect.plan import PlanItem, get_plan, schedule
 from rc_testbed.collect.runner import EncodedEpisode, encode, run_episode_jobs
 from rc_testbed.config import from_dict
@@ -148,6 +155,7 @@ def record_dagger_episode(
             episode_config,
             kwargs,
             spec,
+            drivers=driver_names(drivers),
             dagger=config.to_dict(),
         )
     finally:

@@ -134,17 +134,39 @@ def record_episode(item: PlanItem, index: int, config: CollectConfig):
         for driver in drivers:
             driver.reset(np.random.default_rng(rng.integers(2**31)))
         cars, state = drive_episode(env, drivers)
-        attrs = episode_attrs(env, seed, item.to_dict(), config, kwargs, spec)
+        attrs = episode_attrs(env, seed, item.to_dict(), config, kwargs, spec, drivers=driver_names(drivers))
     finally:
         env.close()
     return cars, state, attrs
 
 
-def episode_attrs(env, seed: int, item: dict, config: CollectConfig, kwargs: dict, spec: dict, **extra) -> dict:
-    """The attributes an episode file carries: how it was made and how it ended."""
+def driver_names(drivers) -> list[str]:
+    """What drove each recorded car, as the episode's `drivers` attribute says it (a class name, wrappers outside)."""
+    return [driver_name(d) for d in drivers]
+
+
+def driver_name(driver) -> str:
+    name = getattr(driver, "name", None)
+    if isinstance(name, str):
+        return name
+    # A wrapper (DART noise, oscillation, DAgger's mix) names the expert inside it.
+    inner = getattr(driver, "expert", None)
+    return f"{type(driver).__name__}({driver_name(inner)})" if inner is not None else type(driver).__name__
+
+
+def episode_attrs(
+    env, seed: int, item: dict, config: CollectConfig, kwargs: dict, spec: dict, *, drivers: list[str], **extra
+) -> dict:
+    """The attributes an episode file carries: how it was made, who drove and how it ended.
+
+    drivers: one name per recorded car (`driver_names`); `driver` is car 0's, the one
+    whose record button sets the gate (`human` for a person at the wheel).
+    """
     return {
         "seed": seed,
         "plan_item": item["name"],
+        "driver": drivers[0],
+        "drivers": list(drivers),
         "config": {
             "collect": config.to_dict(),
             "item": item,

@@ -5,8 +5,9 @@ collected one; no training seed may ever be an evaluation seed), so they have on
 owner, below every layer that uses them: collection and DAgger write by them,
 training splits and reports by them, evaluation draws its trial seeds above them.
 
-An episode comes from a *source*: 0 is the collection, r >= 1 is DAgger round r;
-`k` is its position within that source.
+An episode comes from a *source*: 0 is the collection, r >= 1 is DAgger round r,
+HUMAN_SOURCE (100) a person driving (`rc-testbed teleop`); `k` is its position within
+that source.
 
 - Indices (numbering 2, every dataset made since 2026-12-17): index = source *
   SOURCE_STRIDE + k, so a collection holds up to EPISODES_PER_SOURCE episodes and
@@ -19,6 +20,9 @@ An episode comes from a *source*: 0 is the collection, r >= 1 is DAgger round r;
   one from 2**31 up (EXTENDED_SEED_BASE). Evaluation seeds are [MAX_COLLECTION_SEED,
   EVALUATION_SEED_END), between the two: no collection seed is ever an evaluation
   seed, and every seed fits the 32 bits MuJoCo's tasks take.
+- Human episodes (numbering 2 only): index HUMAN_SOURCE * SOURCE_STRIDE + k, seed
+  HUMAN_SEED_BASE + k, in [EVALUATION_SEED_END, 2**31): apart from every collection
+  and evaluation seed. The seed fixes the start and the randomisation, not the driving.
 - Where an episode came from is read from what it stored (a DAgger episode's
   `config_json` holds its round); the index rule is the fallback for callers that
   have only the index.
@@ -43,6 +47,9 @@ EXTENDED_SEED_BASE = 2**31
 # Extended seeds fill [2**31, 2**32) one to one: (base, source, k) -> one seed each.
 EPISODES_PER_SOURCE = (2**32 - EXTENDED_SEED_BASE) // ((MAX_BASE_SEED + 1) * SOURCES)  # 214,748
 SOURCE_STRIDE = 1_000_000  # numbering 2: index = source * SOURCE_STRIDE + k
+
+HUMAN_SOURCE = SOURCES  # 100: a person at the wheel (rc-testbed teleop)
+HUMAN_SEED_BASE = EVALUATION_SEED_END
 
 # Numbering 1 (datasets made before numbering 2), and the legacy seed slots of both.
 LEGACY_DAGGER_FIRST_INDEX = 5000
@@ -98,6 +105,30 @@ def dagger_episode_index(round_number: int, k: int, numbering: int = NUMBERING_V
     return episode_index(round_number, k, numbering)
 
 
+def human_episode_index(k: int) -> int:
+    """Index of the k-th (from 0) episode a person drove into a dataset (numbering 2)."""
+    _check_human(k)
+    return HUMAN_SOURCE * SOURCE_STRIDE + k
+
+
+def human_episode_seed(k: int) -> int:
+    """Seed of the k-th human episode: where the cars start and what the randomisation draws."""
+    _check_human(k)
+    return HUMAN_SEED_BASE + k
+
+
+def _check_human(k: int) -> None:
+    if not 0 <= k < EPISODES_PER_SOURCE:
+        raise ValueError(f"human episode k must be in [0, {EPISODES_PER_SOURCE}), got {k}")
+
+
+def source_name(source: int) -> str:
+    """How reports name a source: collected, dagger_round_r or human."""
+    if source == HUMAN_SOURCE:
+        return "human"
+    return "collected" if source == 0 else f"dagger_round_{source}"
+
+
 def source_of_index(index: int, numbering: int = NUMBERING_VERSION) -> int:
     """0 for a collected episode's index, r for one of DAgger round r (by the numbering's layout)."""
     if numbering == LEGACY_NUMBERING:
@@ -136,13 +167,17 @@ def _legacy_slot(source: int, k: int) -> int | None:
 
 
 def episode_source(index: int, attrs: Mapping[str, Any] | None = None, numbering: int = NUMBERING_VERSION) -> int:
-    """0 for a collected episode, r for an episode of DAgger round r.
+    """0 for a collected episode, r for an episode of DAgger round r, HUMAN_SOURCE for a person's.
 
     `attrs` (an episode's decoded attributes, as the reader gives them) are the
     record: a DAgger episode stores its round under config["dagger"]["round"], a
-    collected one has no "dagger" entry. Without them the index decides.
+    human one its session under config["teleop"], a collected one neither. Without
+    them the index decides.
     """
     if attrs is not None and "config" in attrs:
-        dagger = attrs["config"].get("dagger")
+        config = attrs["config"]
+        if isinstance(config.get("teleop"), Mapping):
+            return HUMAN_SOURCE
+        dagger = config.get("dagger")
         return int(dagger["round"]) if isinstance(dagger, Mapping) else 0
     return source_of_index(index, numbering)

@@ -178,6 +178,31 @@ class Dataset:
         return frames
 
 
+def dataset_contents(root: Path, episodes: Iterable[int] | None = None) -> tuple[dict[str, Any], list[int]]:
+    """(dataset.json, the complete episodes asked for, ascending): what every reader checks first.
+
+    DatasetError, one line that says what to do, for a file, a missing folder, a
+    version this rc_testbed cannot read, a requested episode that is missing, or none.
+    """
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"{root} is a file, not a dataset folder (one made by `rc-testbed collect --out DIR`)")
+    if not root.is_dir():
+        raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
+    meta = read_meta(root)
+    schema.check_readable(meta.get("schema_version"), root, "dataset ")
+    available = finished_episodes(root)
+    if episodes is None:
+        chosen = sorted(available)
+    else:
+        chosen = sorted({int(e) for e in episodes})
+        missing = sorted(set(chosen) - available)
+        if missing:
+            raise DatasetError(f"{root}: requested episode(s) {missing} not found in {episodes_dir(root)}")
+    if not chosen:
+        raise DatasetError(f"{root}: no complete episodes in {episodes_dir(root)} (run or resume `rc-testbed collect`)")
+    return meta, chosen
+
+
 def open_dataset(
     dataset_dir: StrPath,
     image_size: int | Sequence[int] | None = None,
@@ -201,22 +226,7 @@ def open_dataset(
     every image column's checksum is verified here (one streaming pass).
     """
     root = Path(dataset_dir)
-    if root.exists() and not root.is_dir():
-        raise DatasetError(f"{root} is a file, not a dataset folder (one made by `rc-testbed collect --out DIR`)")
-    if not root.is_dir():
-        raise DatasetError(f"dataset folder {root} does not exist (run `rc-testbed collect --out {root}` first)")
-    meta = read_meta(root)
-    schema.check_readable(meta.get("schema_version"), root, "dataset ")
-    available = finished_episodes(root)
-    if episodes is None:
-        chosen = sorted(available)
-    else:
-        chosen = sorted({int(e) for e in episodes})
-        missing = sorted(set(chosen) - available)
-        if missing:
-            raise DatasetError(f"{root}: requested episode(s) {missing} not found in {episodes_dir(root)}")
-    if not chosen:
-        raise DatasetError(f"{root}: no complete episodes in {episodes_dir(root)} (run or resume `rc-testbed collect`)")
+    meta, chosen = dataset_contents(root, episodes)
     size: tuple[int, ...] | None = None
     if image_size is not None:
         size = (int(image_size), int(image_size)) if is_side(image_size) else tuple(int(s) for s in image_size)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rc_testbed.data import schema
-from rc_testbed.data.reader import open_dataset
+from rc_testbed.data.reader import Dataset, open_dataset
 
 if TYPE_CHECKING:
     from rc_testbed.atomic import StrPath
@@ -53,6 +53,7 @@ def summarize(dataset_dir: StrPath, episodes: Iterable[int] | None = None) -> di
         item["frames"] += int(np.sum(ds.episode_id == e))
     for item in plan_items.values():
         item["fraction"] = item["frames"] / n if n else 0.0
+    drivers = _drivers(ds)
     edges = np.linspace(-1.0, 1.0, HIST_BINS + 1)
     gated = ds.labels[ds.gate]
     histograms = {
@@ -73,8 +74,27 @@ def summarize(dataset_dir: StrPath, episodes: Iterable[int] | None = None) -> di
         "gated_fraction": float(ds.gate.mean()) if n else 0.0,
         "modes": dict(sorted(modes.items(), key=lambda kv: -kv[1]["frames"])),
         "plan_items": dict(sorted(plan_items.items(), key=lambda kv: -kv[1]["frames"])),
+        "drivers": dict(sorted(drivers.items(), key=lambda kv: -kv[1]["frames"])),
         "histograms": histograms,
     }
+
+
+UNNAMED_DRIVER = "scripted (unnamed)"  # episodes recorded before the `drivers` attribute: all scripted
+
+
+def _drivers(ds: Dataset) -> dict[str, dict[str, Any]]:
+    """Episodes, frames and gated frames per driver (a person is `human`), one car's stream at a time."""
+    out: dict[str, dict[str, Any]] = {}
+    for e, attrs in ds.episode_attrs.items():
+        names = attrs.get("drivers") or []
+        for c in np.unique(ds.car[ds.episode_id == e]).tolist():
+            name = str(names[c]) if c < len(names) else UNNAMED_DRIVER
+            sel = (ds.episode_id == e) & (ds.car == c)
+            entry = out.setdefault(name, {"episodes": 0, "frames": 0, "gated_frames": 0})
+            entry["episodes"] += 1
+            entry["frames"] += int(sel.sum())
+            entry["gated_frames"] += int((sel & ds.gate).sum())
+    return out
 
 
 def _bar(count: int, peak: int, width: int = 30) -> str:
@@ -98,6 +118,9 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines += ["", f"{'plan item':<34}{'episodes':>9}{'frames':>9}{'share':>9}"]
     for name, p in s["plan_items"].items():
         lines.append(f"{name:<34}{p['episodes']:>9}{p['frames']:>9}{100 * p['fraction']:>8.1f}%")
+    lines += ["", f"{'driver (per car stream)':<34}{'streams':>9}{'frames':>9}{'gated':>9}"]
+    for name, d in s.get("drivers", {}).items():
+        lines.append(f"{name:<34}{d['episodes']:>9}{d['frames']:>9}{d['gated_frames']:>9}")
     for name, h in s["histograms"].items():
         lines += ["", f"{name} labels (gated frames)"]
         peak = max(h["counts"]) if h["counts"] else 0
