@@ -81,3 +81,19 @@ def test_teleop_bench_splits_the_tick_into_simulation_rendering_and_the_rest():
         assert figures[f"teleop.{name}"] > 0, name
     assert figures["teleop.other_ms_p95"] >= figures["teleop.other_ms_per_tick"] * 0.5
     assert "Hello from the pygame community" not in out.stdout + out.stderr
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_export_bench_compares_each_format_with_the_hdf5_it_came_from():
+    pytest.importorskip("pyarrow", reason="the export bench needs the export extra")
+    pytest.importorskip("av", reason="the export bench needs the export extra")
+    out = _bench("export", timeout=300)
+    figures = {f["name"]: f for f in json.loads(out.stdout)["figures"]}
+    for name in ("lerobot_av1", "lerobot_lossless", "tub"):
+        assert figures[f"export.{name}_frames_per_s"]["value"] > 0
+        assert "of the HDF5's size" in figures[f"export.{name}_kb_per_frame"]["note"]
+    # AV1 at crf 22 is far smaller than lossless RGB H.264: a bench that wrote the same thing twice would not show it.
+    assert (
+        figures["export.lerobot_av1_kb_per_frame"]["value"] < figures["export.lerobot_lossless_kb_per_frame"]["value"]
+    )

@@ -119,8 +119,10 @@ def _main(args) -> int:
     )
     if args.overwrite and held:
         from rc_testbed.data import open_dataset
+        from rc_testbed.export.lerobot import is_lerobot_export, open_lerobot_dataset
 
-        open_dataset(args.data, load_images=False)  # a missing or empty --data must not cost the old run
+        # A missing or empty --data must not cost the old run.
+        (open_lerobot_dataset if is_lerobot_export(args.data) else open_dataset)(args.data, load_images=False)
         for name in RUN_FILES:
             Path(out, name).unlink(missing_ok=True)
     m = train(

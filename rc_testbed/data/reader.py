@@ -21,7 +21,7 @@ import numpy.typing as npt
 from rc_testbed.data import schema, windows
 from rc_testbed.data.frames import FrameStore
 from rc_testbed.data.schema import DatasetError
-from rc_testbed.data.view import FULL_FRAME, is_side, prepare_frames, validate_crop
+from rc_testbed.data.view import FULL_FRAME, loading_view, prepare_frames
 from rc_testbed.data.writer import episode_path, episodes_dir, finished_episodes, read_meta
 
 if TYPE_CHECKING:
@@ -227,12 +227,7 @@ def open_dataset(
     """
     root = Path(dataset_dir)
     meta, chosen = dataset_contents(root, episodes)
-    size: tuple[int, ...] | None = None
-    if image_size is not None:
-        size = (int(image_size), int(image_size)) if is_side(image_size) else tuple(int(s) for s in image_size)
-    crop = tuple(float(v) for v in validate_crop(crop))
-    if crop != FULL_FRAME and size is None:
-        raise ValueError("crop needs an image_size to resize the crop to")
+    size, crop = loading_view(image_size, crop)
 
     small_names = [c.name for c in schema.CAR_COLUMNS if c.name != "images"]
     parts: dict[str, list[np.ndarray]] = {n: [] for n in small_names + ["episode_id", "car"]}

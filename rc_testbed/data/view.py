@@ -72,3 +72,16 @@ def prepare_frames(images: np.ndarray, size: int | Sequence[int], crop: Sequence
 def prepare_frame(image: np.ndarray, size: int, crop: Sequence[float] = FULL_FRAME) -> np.ndarray:
     """uint8 (H, W, 3) -> contiguous uint8 (size, size, 3): prepare_frames for one frame."""
     return np.ascontiguousarray(prepare_frames(image, size, crop))
+
+
+def loading_view(
+    image_size: int | Sequence[int] | None, crop: Sequence[float]
+) -> tuple[tuple[int, ...] | None, tuple[float, ...]]:
+    """(frame size, crop) a reader loads at: None keeps the stored size; a crop needs a size to resize it to."""
+    size: tuple[int, ...] | None = None
+    if image_size is not None:
+        size = (int(image_size), int(image_size)) if is_side(image_size) else tuple(int(s) for s in image_size)
+    checked = tuple(float(v) for v in validate_crop(crop))
+    if checked != FULL_FRAME and size is None:
+        raise ValueError("crop needs an image_size to resize the crop to")
+    return size, checked

@@ -27,12 +27,8 @@ marker Collator also checks: restored by hand, it is a harmless duplicate frame.
 
 from __future__ import annotations
 
-import errno
 import json
 import logging
-import os
-import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,11 +39,12 @@ from typing import IO, Any
 import cv2
 import numpy as np
 
-from rc_testbed.atomic import TMP_PREFIX, DiskFull, StrPath, fsync_dir, umask
+from rc_testbed.atomic import StrPath
 from rc_testbed.data import read_episode, schema
 from rc_testbed.data.reader import dataset_contents
 from rc_testbed.data.writer import episode_path
 from rc_testbed.errors import ConfigError
+from rc_testbed.export.staging import staged_folder
 
 log = logging.getLogger(__name__)
 
@@ -311,44 +308,33 @@ def export_tub(
     if int(records_per_catalog) < 1:
         raise ConfigError(f"records_per_catalog must be at least 1, got {records_per_catalog}")
     meta, indices = dataset_contents(root)
-    _check_target(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{TMP_PREFIX}{out.name}."))
     writers: dict[int, _TubWriter] = {}
-    try:
-        os.chmod(tmp, 0o777 & ~umask())  # mkdtemp's 0700 would hide a shared export
-        num_cars = _write_episodes(
-            root, meta, indices, tmp, writers, gated_only, int(jpeg_quality), records_per_catalog, progress
-        )
-        if not writers:
-            raise ConfigError(
-                f"{root}: no frame has its record button held (gate), so gated_only leaves nothing; export without it"
-                if gated_only
-                else f"{root}: its episodes hold no frames; collect some first"
+    with staged_folder(out, "tubs") as tmp:
+        try:
+            num_cars = _write_episodes(
+                root, meta, indices, tmp, writers, gated_only, int(jpeg_quality), records_per_catalog, progress
             )
-        base = {
-            "source": "rc_testbed",
-            "rc_dataset": str(root.resolve()),
-            "rc_schema_version": str(meta.get("schema_version")),
-            "rc_frame_rate_hz": str(meta.get("frame_rate_hz", schema.FRAME_RATE_HZ)),
-            "rc_gated_only": str(bool(gated_only)).lower(),
-            "rc_jpeg_quality": str(int(jpeg_quality)),
-            "rc_angle": "user/angle = -steering (DonkeyCar -1 is full left, rc_testbed +1 is full left)",
-        }
-        for car, writer in writers.items():
-            writer.finish({**base, "rc_car": str(car)})
-        os.sync()  # the files reach the disk before the rename that makes them a finished export
-        if out.is_dir():
-            out.rmdir()  # empty, as checked above
-        os.replace(tmp, out)
-    except BaseException as err:
-        for writer in writers.values():
-            writer.abandon()
-        shutil.rmtree(tmp, ignore_errors=True)
-        if isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT):
-            raise DiskFull(out) from err
-        raise
-    fsync_dir(out.parent)
+            if not writers:
+                raise ConfigError(
+                    f"{root}: no frame has its record button held (gate), so gated_only leaves nothing; export without it"
+                    if gated_only
+                    else f"{root}: its episodes hold no frames; collect some first"
+                )
+            base = {
+                "source": "rc_testbed",
+                "rc_dataset": str(root.resolve()),
+                "rc_schema_version": str(meta.get("schema_version")),
+                "rc_frame_rate_hz": str(meta.get("frame_rate_hz", schema.FRAME_RATE_HZ)),
+                "rc_gated_only": str(bool(gated_only)).lower(),
+                "rc_jpeg_quality": str(int(jpeg_quality)),
+                "rc_angle": "user/angle = -steering (DonkeyCar -1 is full left, rc_testbed +1 is full left)",
+            }
+            for car, writer in writers.items():
+                writer.finish({**base, "rc_car": str(car)})
+        except BaseException:
+            for writer in writers.values():
+                writer.abandon()
+            raise
     cars = sorted(writers)
     report = TubExport(
         out_dir=out,
@@ -361,13 +347,6 @@ def export_tub(
     )
     log.info("%s", report.summary())
     return report
-
-
-def _check_target(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out} is a file: choose a new --out folder for the tubs")
-    if out.is_dir() and any(out.iterdir()):
-        raise ConfigError(f"{out} exists and is not empty: choose a new --out folder, or delete it and run again")
 
 
 def _created(meta: dict[str, Any]) -> datetime:

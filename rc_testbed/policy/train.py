@@ -29,9 +29,10 @@ from tqdm import tqdm
 
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.data import open_dataset
-from rc_testbed.data.episodes import episode_source
+from rc_testbed.data.episodes import episode_source, source_name
 from rc_testbed.data.view import FULL_FRAME, validate_crop
 from rc_testbed.errors import ConfigError, DeviceUnavailable
+from rc_testbed.export.lerobot import is_lerobot_export, open_lerobot_dataset
 from rc_testbed.policy.checkpoint import CheckpointMismatch, load_checkpoint, load_weights, save_checkpoint
 from rc_testbed.policy.config import PolicyConfig, TrainConfig
 from rc_testbed.policy.loader import GateViolation, WindowLoader
@@ -101,10 +102,16 @@ def split_episodes(episodes, val_fraction: float, seed: int, episode_attrs=None)
 def load_data(data, input_size: int, crop=FULL_FRAME, image_cache_mb: float | None = None):
     """A dataset at the model's input (crop, then size): `data` is a directory or an opened dataset.
 
+    A directory is a dataset or a LeRobot export of one (rc_testbed.export.lerobot).
     image_cache_mb: None decodes every frame into memory; a number streams frames from
-    the episode files through a cache of that many MiB (rc_testbed.data.frames).
+    the episode files through a cache of that many MiB (rc_testbed.data.frames); an
+    export's video is always decoded into memory.
     """
     if isinstance(data, (str, Path)):
+        if is_lerobot_export(data):
+            if image_cache_mb is not None:
+                logger.warning("%s is a LeRobot export: its frames are decoded into memory (no image cache)", data)
+            return open_lerobot_dataset(data, image_size=input_size, crop=crop)
         return open_dataset(data, image_size=input_size, crop=crop, image_cache_mb=image_cache_mb)
     if data.images.shape[1:3] != (input_size, input_size):
         raise ConfigError(
@@ -326,10 +333,10 @@ def train(
 
 
 def _report_by_source(episode_ids, episode_attrs, target, pred) -> dict:
-    """Held-out scores of the collected episodes ("collected") and of each DAgger round ("dagger_round_r")."""
+    """Held-out scores of the collected episodes ("collected"), each DAgger round ("dagger_round_r") and a person's ("human")."""
     sources = np.array([episode_source(int(e), episode_attrs.get(int(e))) for e in episode_ids])
     return {
-        ("collected" if s == 0 else f"dagger_round_{s}"): regression_report(target[sources == s], pred[sources == s])
+        source_name(s): regression_report(target[sources == s], pred[sources == s])
         for s in sorted(set(sources.tolist()))
     }
 
