@@ -34,7 +34,7 @@ from typing import cast
 import rc_testbed  # noqa: F401  (selects the EGL back end before dm_control loads)
 from rc_testbed import paths
 from rc_testbed.errors import TaskConfigError
-from rc_testbed.suite import arena, track_tasks
+from rc_testbed.suite import arena, race, track_tasks
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S, CommonConfig, RCEnvironment
 from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import GROUPS, RandomizationConfig
@@ -46,6 +46,7 @@ for _name, _kind in (
     ("lane_keep", track_tasks.LANE_KEEP),
     ("overtake", track_tasks.OVERTAKE),
     ("obstacle_avoid", arena.OBSTACLE_AVOID),
+    ("race", race.RACE),
 ):
     register_kind(_name, _kind)
 
