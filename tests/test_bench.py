@@ -97,3 +97,15 @@ def test_export_bench_compares_each_format_with_the_hdf5_it_came_from():
     assert (
         figures["export.lerobot_av1_kb_per_frame"]["value"] < figures["export.lerobot_lossless_kb_per_frame"]["value"]
     )
+
+
+@pytest.mark.slow
+def test_physics_bench_sets_each_task_against_raw_mujoco_on_its_own_model():
+    out = _bench("physics", timeout=300)
+    figures = {f["name"]: f["value"] for f in json.loads(out.stdout)["figures"]}
+    for task in ("lane_keep", "lane_keep_two_cars", "overtake_straight"):
+        fraction = figures[f"physics.task.{task}.fraction_of_raw"]
+        # The task layer costs something (observations, rewards, the vehicle interface): a bench
+        # that timed raw MuJoCo twice, or the task twice, would give 1.
+        assert 0.02 < fraction < 0.98, (task, fraction)
+        assert figures[f"physics.task.{task}.raw_steps_per_s"] > figures[f"physics.task.{task}.steps_per_s"]

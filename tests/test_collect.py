@@ -106,8 +106,9 @@ def test_killed_collection_keeps_finished_episodes_and_resumes(tmp_path):
         str(out),
         "--episodes",
         "4",
+        # Long enough that the kill lands before the last one ends (rendering ~6 s of sim takes seconds).
         "--episode-seconds",
-        "2",
+        "6",
         "--seed",
         "5",
         "--no-progress",
@@ -117,7 +118,7 @@ def test_killed_collection_keeps_finished_episodes_and_resumes(tmp_path):
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not ((out / "episodes").exists() and finished_episodes(out)):
-        time.sleep(0.2)
+        time.sleep(0.02)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     done = finished_episodes(out)
@@ -131,3 +132,13 @@ def test_killed_collection_keeps_finished_episodes_and_resumes(tmp_path):
     # Finished episodes were not recorded again.
     for index, mtime in before.items():
         assert (out / "episodes" / f"episode_{index:06d}.h5").stat().st_mtime == mtime
+
+
+def test_a_setting_added_later_leaves_older_datasets_resumable(tmp_path):
+    from rc_testbed.collect.episode import LATER_SETTINGS, CollectConfig
+    from rc_testbed.config import from_dict
+
+    stored = CollectConfig().to_dict()
+    assert not set(LATER_SETTINGS) & set(stored)  # dataset.json looks as it did before those settings
+    assert from_dict(CollectConfig, stored) == CollectConfig()
+    assert CollectConfig(track_randomization=True).to_dict()["track_randomization"] is True

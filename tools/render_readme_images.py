@@ -47,7 +47,30 @@ def main() -> None:
     big = cv2.resize(image, (360, 360), interpolation=cv2.INTER_NEAREST)
     cv2.imwrite(str(out / "fisheye_and_chase.png"), np.hstack([big, chase])[:, :, ::-1])
     cv2.imwrite(str(out / "fisheye_160.png"), image[:, :, ::-1])
-    print(f"wrote {out}/track_overhead.png, fisheye_and_chase.png, fisheye_160.png")
+    _render_layouts(out)
+    print(f"wrote {out}/track_overhead.png, fisheye_and_chase.png, fisheye_160.png, track_layouts.png")
+
+
+def _render_layouts(out: Path) -> None:
+    """The shipped layouts (assets/tracks) from above, side by side, each scaled to the same height."""
+    from rc_testbed.world.layout import load_layout, shipped_layouts
+
+    tiles = []
+    for name in shipped_layouts():
+        config = SceneConfig(n_cars=2, track=load_layout(name))
+        model = build_model(config)
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        mujoco.mj_forward(model, data)
+        with mujoco.Renderer(model, 480, 560) as renderer:
+            camera = mujoco.MjvCamera()
+            camera.lookat[:] = [0, 0, 0]
+            camera.distance, camera.elevation, camera.azimuth = 36.0, -90.0, 90.0
+            renderer.update_scene(data, camera)
+            tile = renderer.render()
+        cv2.putText(tile, name, (12, 32), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2, cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(str(out / "track_layouts.png"), np.hstack(tiles)[:, :, ::-1])
 
 
 if __name__ == "__main__":

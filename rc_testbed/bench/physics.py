@@ -1,7 +1,20 @@
-"""Physics speed of the two-car scene: steps per second and the real-time factor."""
+"""Physics speed: raw MuJoCo against the task layer on the same model with the same commands.
+
+Two kinds of figure:
+
+- `physics.two_car_*`: the two-car scene stepped with random commands at 25 Hz
+  (`Fleet.apply`, 20 physics steps each), against `mj_step` alone in the same run.
+- `physics.task.<task>.*`: a task without pixels (the dm_control environment,
+  observations, rewards, statuses, the contact watch, the vehicle interface, the
+  scripted car) against raw `mj_step` on the task's own model driven by the same
+  command sequence (applied at once, 20 physics steps per control step). Their ratio
+  is what the task layer costs: 1.0 would be free. Rounds are interleaved and the
+  median is kept (the machine is shared).
+"""
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import mujoco
@@ -12,31 +25,92 @@ from rc_testbed.world import names
 from rc_testbed.world.fleet import Fleet
 from rc_testbed.world.scene import SceneConfig, build_model
 
+TASKS = ("lane_keep", "lane_keep_two_cars", "overtake_straight")
+SUBSTEPS = 20  # physics steps of 2 ms per 40 ms control step
 
-def run(quick: bool = False) -> list[Figure]:
+
+def _scene_figures(controls: int) -> list[Figure]:
     config = SceneConfig(n_cars=2)
     model = build_model(config)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key(names.HOME_KEY).id)
     fleet = Fleet(model, config.track)
     rng = np.random.default_rng(0)
-    controls = 100 if quick else 500  # 25 Hz control steps of 20 physics steps each
-    # Baseline in the same run: raw mj_step with constant controls (no Python per control step).
     start = time.perf_counter()
-    mujoco.mj_step(model, data, nstep=controls * 20)
-    raw_rate = controls * 20 / (time.perf_counter() - start)
+    mujoco.mj_step(model, data, nstep=controls * SUBSTEPS)
+    raw_rate = controls * SUBSTEPS / (time.perf_counter() - start)
 
     mujoco.mj_resetDataKeyframe(model, data, model.key(names.HOME_KEY).id)
     start = time.perf_counter()
     for _ in range(controls):
         for car in range(fleet.n_cars):
             fleet.apply(data, car, *rng.uniform(-1, 1, 2))
-        mujoco.mj_step(model, data, nstep=20)
+        mujoco.mj_step(model, data, nstep=SUBSTEPS)
     elapsed = time.perf_counter() - start
-    steps_per_s = controls * 20 / elapsed
-    sim_seconds = controls * 20 * model.opt.timestep
+    sim_seconds = controls * SUBSTEPS * model.opt.timestep
     return [
-        Figure("physics.two_car_steps_per_s", steps_per_s, "steps/s", "2 ms steps, commands at 25 Hz"),
+        Figure(
+            "physics.two_car_steps_per_s", controls * SUBSTEPS / elapsed, "steps/s", "2 ms steps, commands at 25 Hz"
+        ),
         Figure("physics.two_car_real_time_factor", sim_seconds / elapsed, "x", "sim time / wall time"),
-        Figure("physics.raw_mj_step_per_s", raw_rate, "steps/s", "baseline: mj_step alone, same run"),
+        Figure(
+            "physics.raw_mj_step_per_s", raw_rate, "steps/s", "baseline: mj_step alone, constant controls, same run"
+        ),
     ]
+
+
+def _task_round(env, commands: np.ndarray) -> tuple[float, float]:
+    """(task control steps/s, raw control steps/s) over the same commands, from the same start."""
+    physics = env.physics
+    env.reset()
+    qpos, qvel = physics.data.qpos.copy(), physics.data.qvel.copy()
+    start = time.perf_counter()
+    for command in commands:
+        if env.step(command).last():
+            env.reset()
+    task_rate = len(commands) / (time.perf_counter() - start)
+
+    model, data = physics.model.ptr, physics.data.ptr
+    fleet = physics.fleet
+    mujoco.mj_resetData(model, data)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    mujoco.mj_forward(model, data)
+    start = time.perf_counter()
+    for command in commands:
+        # The acting car gets the command; any other car the same (a scripted car would cost Python).
+        for car in range(fleet.n_cars):
+            fleet.apply(data, car, float(command[0]), float(command[1]))
+        mujoco.mj_step(model, data, nstep=SUBSTEPS)
+    raw_rate = len(commands) / (time.perf_counter() - start)
+    return task_rate, raw_rate
+
+
+def _task_figures(task: str, controls: int, rounds: int) -> list[Figure]:
+    from rc_testbed import suite
+
+    env = suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6})
+    try:
+        env.reset()
+        env.step(np.array([0.0, 0.3]))  # first step allocates
+        # Gentle random driving: steering around the lane, mostly forward throttle (cars meet on overtake_*).
+        rng = np.random.default_rng(0)
+        commands = np.column_stack([rng.uniform(-0.2, 0.2, controls), rng.uniform(0.1, 0.5, controls)])
+        pairs = [_task_round(env, commands) for _ in range(rounds)]
+    finally:
+        env.close()
+    task_rate = statistics.median(p[0] for p in pairs)
+    raw_rate = statistics.median(p[1] for p in pairs)
+    ratio = statistics.median(p[0] / p[1] for p in pairs)
+    note = f"median of {rounds} interleaved rounds of {controls} control steps"
+    return [
+        Figure(f"physics.task.{task}.steps_per_s", task_rate, "steps/s", f"no pixels; {note}"),
+        Figure(f"physics.task.{task}.raw_steps_per_s", raw_rate, "steps/s", "raw mj_step, same model and commands"),
+        Figure(f"physics.task.{task}.fraction_of_raw", ratio, "fraction", "task / raw per round; target >= 0.8"),
+    ]
+
+
+def run(quick: bool = False) -> list[Figure]:
+    figures = _scene_figures(100 if quick else 500)
+    for task in TASKS:
+        figures += _task_figures(task, 150 if quick else 500, 3 if quick else 5)
+    return figures

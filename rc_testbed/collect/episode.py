@@ -19,6 +19,10 @@ from rc_testbed.drivers.overtake import OvertakeDriver
 from rc_testbed.drivers.recovery import OscillatingRecovery, RecoveryConfig
 from rc_testbed.world.fleet import CarState
 from rc_testbed.world.track import corner_midpoints, straight_midpoints
+from rc_testbed.world.track_randomization import randomized_track
+
+# Settings CollectConfig gained after datasets were collected, with what their absence means.
+LATER_SETTINGS: dict[str, Any] = {"track_randomization": False}
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,9 @@ class CollectConfig:
     slower_speed_ratio: tuple[float, float] = (0.5, 0.8)  # moving leader: fraction of the ego's speed
     reference_speed_mps: float = 5.0  # ego cruise speed the ratio refers to
     recovery_drive_time_s: tuple[float, float] = (0.3, 1.0)  # lane keeping between swerves (~24 % gated)
+    # A new track per episode (world/track_randomization.py): the rectangle's straights, corner
+    # radius and lane width, or a layout's scale and lane width (task_kwargs' `track` is the base).
+    track_randomization: bool = False
 
     def __post_init__(self):
         if isinstance(self.randomization, list):  # from JSON
@@ -52,7 +59,9 @@ class CollectConfig:
             raise ValueError(f"demo_noise_std must be in [0, 1], got {self.demo_noise_std}")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        # A setting added after datasets were made is stored only when it differs from what its
+        # absence means, so those datasets (whose dataset.json lacks it) still resume and grow.
+        return {k: v for k, v in asdict(self).items() if not (k in LATER_SETTINGS and v == LATER_SETTINGS[k])}
 
     def interface_kwargs(self) -> dict:
         kwargs: dict[str, Any] = {"interface": self.interface}
@@ -76,8 +85,9 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
         **config.interface_kwargs(),
     }
     spec: dict[str, Any] = {"lane": lane}
+    # The task's track, or the one task_kwargs names: where the overtaking places are.
+    track = suite.make_config("track", item.task, {k: v for k, v in config.task_kwargs.items() if k == "track"}).track
     if item.kind == "overtake":
-        track = suite.make_config("track", item.task).track
         places = corner_midpoints(track) if "corner" in item.task else straight_midpoints(track)
         kwargs.update(location=str(rng.choice(sorted(places))), end_on_overtake=False)
         if item.other == "slower":
@@ -88,7 +98,10 @@ def scenario(item: PlanItem, config: CollectConfig, rng: np.random.Generator) ->
             kwargs.update(speed_ratio=0.0)
     else:
         kwargs.update(n_cars=1, start_speed_mps=3.0)
-    return {**kwargs, **config.task_kwargs}, spec
+    kwargs = {**kwargs, **config.task_kwargs}
+    if config.track_randomization:  # drawn last: without it, every other draw is as before
+        kwargs["track"] = randomized_track(track, rng).to_dict()
+    return kwargs, spec
 
 
 def make_drivers(item: PlanItem, spec: dict, env, config: CollectConfig, clean: bool = False) -> list:

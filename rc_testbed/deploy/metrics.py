@@ -5,24 +5,24 @@ from __future__ import annotations
 import numpy as np
 
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M
-from rc_testbed.world.track import LANES, TrackConfig, lane_center_offset
+from rc_testbed.world.track import LANES, Track, lane_center_offset
 
 
-def lane_departures(track: TrackConfig, lateral_m) -> int:
+def lane_departures(track: Track, lateral_m) -> int:
     """Times the ego's footprint crossed a track edge line (rising edges), lane changes excluded."""
     lateral = np.abs(np.asarray(lateral_m, dtype=float))
     outside = lateral > track.half_width_m - CAR_HALF_WIDTH_M
     return int(np.sum(outside[1:] & ~outside[:-1]) + (1 if len(outside) and outside[0] else 0))
 
 
-def cross_track_errors(track: TrackConfig, lateral_m) -> np.ndarray:
+def cross_track_errors(track: Track, lateral_m) -> np.ndarray:
     """Distance (m) from the ego's centre to the nearest lane centre, per step."""
     lateral = np.asarray(lateral_m, dtype=float)
     centres = np.array([lane_center_offset(track, lane) for lane in LANES])
     return np.min(np.abs(lateral[:, None] - centres[None, :]), axis=1)
 
 
-def lap_times(track: TrackConfig, time_s, progress_m) -> list[float]:
+def lap_times(track: Track, time_s, progress_m) -> list[float]:
     """Duration (s) of each completed lap, from the signed progress trace."""
     time_s, progress = np.asarray(time_s, dtype=float), np.asarray(progress_m, dtype=float)
     laps = np.floor(progress / track.length_m)
@@ -33,7 +33,7 @@ def lap_times(track: TrackConfig, time_s, progress_m) -> list[float]:
     return [b - a for a, b in zip(crossings[:-1], crossings[1:])]
 
 
-def trial_scores(track: TrackConfig, trace, status: str, passed: bool | None, is_overtake: bool) -> dict:
+def trial_scores(track: Track, trace, status: str, passed: bool | None, is_overtake: bool) -> dict:
     """One trial's row of the results (see evaluate.RESULT_KEYS)."""
     arrays = trace.as_arrays()
     lateral, progress = arrays["lateral_m"], arrays["progress_m"]

@@ -10,12 +10,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rc_testbed.world.track import TrackConfig, centerline  # noqa: E402
+from rc_testbed.world.track import Track, centerline  # noqa: E402
 
 CAR_COLOURS = ("tab:red", "tab:blue", "gold", "tab:green")
 
 
-def draw_track(ax, track: TrackConfig) -> None:
+def draw_track(ax, track: Track) -> None:
     s = np.linspace(0, track.length_m, 800)
     for d, style in ((track.half_width_m, "-"), (-track.half_width_m, "-"), (0.0, "--")):
         x, y, _, _ = centerline(track, s, d)
@@ -25,7 +25,7 @@ def draw_track(ax, track: TrackConfig) -> None:
     ax.set_ylabel("y (m)")
 
 
-def plot_trajectories(track: TrackConfig, trajectories: list[np.ndarray], statuses: list[str], path, title=""):
+def plot_trajectories(track: Track, trajectories: list[np.ndarray], statuses: list[str], path, title=""):
     """trajectories: per trial an array (T, n_cars, 3). Left: trial 0 in full; right: every trial's ego path."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
     draw_track(axes[0], track)

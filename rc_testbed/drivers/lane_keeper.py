@@ -17,7 +17,8 @@ from rc_testbed.drivers.base import DriverOutput, clean_output, clip_unit
 from rc_testbed.drivers.speed_profile import SpeedProfileConfig, target_speed
 from rc_testbed.world.commands import DriveTrainConfig
 from rc_testbed.world.fleet import CarState
-from rc_testbed.world.track import TrackConfig, centerline, lane_center_offset, project
+from rc_testbed.world.track import Track, lane_center_offset
+from rc_testbed.world.track_point import centerline_point, project_point
 
 # A reference path: a constant lateral offset (m) or a function of arc length (m) -> offset (m).
 Reference = float | Callable[[float], float]
@@ -75,7 +76,7 @@ class LaneKeeper:
 
     mode = "lap"
 
-    def __init__(self, track: TrackConfig, lane: int, config: LaneKeeperConfig = LaneKeeperConfig()):
+    def __init__(self, track: Track, lane: int, config: LaneKeeperConfig = LaneKeeperConfig()):
         self.track = track
         self.lane = lane
         self.config = config
@@ -91,7 +92,7 @@ class LaneKeeper:
         c = self.config
         ref = self.lane_offset_m if reference is None else reference
         ax, ay = pp.rear_axle(ego.x_m, ego.y_m, ego.yaw_rad, c.rear_axle_offset_m)
-        s_axle, _ = project(self.track, ax, ay)
+        s_axle, _ = project_point(self.track, float(ax), float(ay))
         lookahead = float(
             pp.lookahead_distance(
                 ego.speed_mps, c.lookahead_base_m, c.lookahead_gain_s, c.lookahead_min_m, c.lookahead_max_m
@@ -99,8 +100,8 @@ class LaneKeeper:
         )
         s_goal = float(s_axle) + lookahead
         d_goal = float(ref(s_goal)) if callable(ref) else float(ref)
-        gx, gy, _, _ = centerline(self.track, s_goal, d_goal)
-        lx, ly = pp.to_car_frame(float(gx), float(gy), ax, ay, ego.yaw_rad)
+        gx, gy, _, _ = centerline_point(self.track, s_goal, d_goal)
+        lx, ly = pp.to_car_frame(gx, gy, ax, ay, ego.yaw_rad)
         kappa_max = c.steer_a_lat_max_mps2 / max(ego.speed_mps, 1.0) ** 2
         kappa = np.clip(pp.pursuit_curvature(lx, ly), -kappa_max, kappa_max)
         return float(pp.curvature_to_steering(kappa, c.wheelbase_m, c.max_steer_rad))

@@ -10,7 +10,7 @@ import numpy as np
 from rc_testbed.drivers.base import DriverOutput
 from rc_testbed.drivers.lane_keeper import LaneKeeper, LaneKeeperConfig
 from rc_testbed.world.fleet import CarState
-from rc_testbed.world.track import TrackConfig
+from rc_testbed.world.track import Track
 
 
 class Leader(LaneKeeper):
@@ -23,7 +23,7 @@ class Leader(LaneKeeper):
 
     def __init__(
         self,
-        track: TrackConfig,
+        track: Track,
         lane: int,
         speed_fraction: float = 0.6,
         reference_speed_mps: float = 6.0,

@@ -28,7 +28,7 @@ from rc_testbed.drivers.base import DriverOutput, clean_output
 from rc_testbed.drivers.lane_keeper import LaneKeeper, LaneKeeperConfig, Reference
 from rc_testbed.drivers.reference import LaneChange, change_length_m
 from rc_testbed.world.fleet import CAR_HALF_LENGTH_M, CAR_HALF_WIDTH_M, CarState
-from rc_testbed.world.track import LANE_INNER, LANE_OUTER, TrackConfig, gap_ahead, lane_center_offset
+from rc_testbed.world.track import LANE_INNER, LANE_OUTER, Track, gap_ahead, lane_center_offset
 
 PHASE_MODES = {
     "cruise": "lap",
@@ -68,12 +68,12 @@ class OvertakeConfig:
         return asdict(self)
 
 
-def bumper_gap_m(track: TrackConfig, rear: CarState, front: CarState) -> float:
+def bumper_gap_m(track: Track, rear: CarState, front: CarState) -> float:
     """Bumper-to-bumper gap (m) along the centre line from `rear` forward to `front`."""
     return float(gap_ahead(track, rear.s_m, front.s_m)) - 2.0 * CAR_HALF_LENGTH_M
 
 
-def overlaps_lane(track: TrackConfig, car: CarState, lane_offset_m: float) -> bool:
+def overlaps_lane(track: Track, car: CarState, lane_offset_m: float) -> bool:
     """Whether any part of `car` lies in the lane centred at `lane_offset_m`."""
     return abs(car.lateral_m - lane_offset_m) < 0.5 * track.lane_width_m + CAR_HALF_WIDTH_M
 
@@ -86,7 +86,7 @@ def stopping_speed_mps(gap_m: float, other_speed_mps: float, decel_mps2: float, 
 class OvertakeDriver:
     """Overtakes cars blocking `lane` through the other lane, then returns to `lane`."""
 
-    def __init__(self, track: TrackConfig, lane: int, config: OvertakeConfig = OvertakeConfig()):
+    def __init__(self, track: Track, lane: int, config: OvertakeConfig = OvertakeConfig()):
         self.track = track
         self.lane = lane
         self.free_lane = LANE_OUTER if lane == LANE_INNER else LANE_INNER

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rc_testbed.world.track import TrackConfig, progress_delta
+from rc_testbed.world.track import Track, progress_delta
 
 
 def cosine_blend(u):
@@ -31,11 +31,11 @@ class LaneChange:
     from_m: float
     to_m: float
 
-    def progress(self, track: TrackConfig, s_m) -> np.ndarray:
+    def progress(self, track: Track, s_m) -> np.ndarray:
         """Fraction of the change done at arc length `s_m` (wrap-safe; < 0 before the start)."""
         return progress_delta(track, self.start_s_m, s_m) / self.length_m
 
-    def offset(self, track: TrackConfig, s_m):
+    def offset(self, track: Track, s_m):
         """Reference offset (m) at arc length `s_m`."""
         return self.from_m + (self.to_m - self.from_m) * cosine_blend(self.progress(track, s_m))
 

@@ -12,15 +12,30 @@ is v_c = sqrt(a_lat_max * (R - d)). Around each corner the speed may be at most
 and the profile is the minimum of these envelopes over all four corners and the
 cruise speed. Distances are centre-line arc lengths; they equal the lane's own
 arc length on the straights, where braking and accelerating happen.
+
+A layout (world/layout.py) has curvature that varies along the lap, so its
+profile is computed on the samples of the lane's path: the grip limit
+sqrt(a_lat_max / |k_d|) (k_d = k / (1 - k d), the lane's curvature) capped at the
+cruise speed, then every sample's braking and accelerating envelopes, the same
+minimum as above. In v^2 those envelopes are straight lines in the lane's own
+arc length S, so the minimum over samples is a running minimum:
+
+  v_brake(i)^2  = min over j ahead  of (v_lim(j)^2 + 2 decel S(j)) - 2 decel S(i)
+  v_launch(i)^2 = min over j behind of (v_lim(j)^2 - 2 accel S(j)) + 2 accel S(i)
+
+taken over three laps end to end so the seam sees the corners on both sides of it.
+It is cached per (layout, lane offset, limits) and interpolated in s.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from rc_testbed.world.track import TrackConfig, corner_entries, gap_ahead
+from rc_testbed.world.layout import TrackLayout
+from rc_testbed.world.track import Track, TrackConfig, corner_entries, gap_ahead
 
 
 @dataclass(frozen=True)
@@ -42,13 +57,15 @@ class SpeedProfileConfig:
 
 
 def corner_speed(track: TrackConfig, d_m, a_lat_max_mps2: float):
-    """Grip-limited speed (m/s) in a corner on the path at lateral offset `d_m`."""
+    """Grip-limited speed (m/s) in a corner of the rectangle on the path at lateral offset `d_m`."""
     radius = track.corner_radius_m - np.asarray(d_m, dtype=float)
     return np.sqrt(a_lat_max_mps2 * np.maximum(radius, 1e-6))
 
 
-def target_speed(track: TrackConfig, s_m, d_m, config: SpeedProfileConfig):
+def target_speed(track: Track, s_m, d_m, config: SpeedProfileConfig):
     """Target speed (m/s) at arc length `s_m` (m) on the path at offset `d_m` (m); vectorised."""
+    if isinstance(track, TrackLayout):
+        return _layout_target_speed(track, s_m, d_m, config)
     s = np.mod(np.asarray(s_m, dtype=float), track.length_m)
     v_corner = np.broadcast_to(corner_speed(track, d_m, config.a_lat_max_mps2), s.shape)
     corner_length = 0.5 * np.pi * track.corner_radius_m
@@ -63,3 +80,32 @@ def target_speed(track: TrackConfig, s_m, d_m, config: SpeedProfileConfig):
         envelope = np.where(inside, v_corner, np.minimum(brake, launch))
         v = np.minimum(v, envelope)
     return v
+
+
+def _layout_target_speed(track: TrackLayout, s_m, d_m, config: SpeedProfileConfig):
+    s, d = np.broadcast_arrays(np.mod(np.asarray(s_m, dtype=float), track.length_m), np.asarray(d_m, dtype=float))
+    v = np.empty(s.shape)
+    for offset in np.unique(d):
+        here = d == offset
+        v[here] = np.interp(s[here], track.path.s_m, lane_profile(track, float(offset), config))
+    return v
+
+
+@functools.lru_cache(maxsize=64)
+def lane_profile(track: TrackLayout, d_m: float, config: SpeedProfileConfig) -> np.ndarray:
+    """Target speed (m/s) at each sample of the layout (N + 1, the last repeating the first) on the path at `d_m`."""
+    path = track.path
+    k = path.curvature_1pm[:-1]
+    stretch = 1.0 - k * d_m  # lane arc length per centre-line metre
+    k_lane = k / stretch
+    v_lim2 = np.minimum(config.cruise_speed_mps**2, config.a_lat_max_mps2 / np.maximum(np.abs(k_lane), 1e-9))
+    step = path.spacing_m * 0.5 * (stretch + np.roll(stretch, -1))  # lane length from sample i to i + 1
+    n = len(k)
+    lane_s = np.concatenate([[0.0], np.cumsum(np.tile(step, 3))])[:-1]  # (3n,) three laps end to end
+    lim = np.tile(v_lim2, 3)
+    brake = np.minimum.accumulate((lim + 2 * config.decel_mps2 * lane_s)[::-1])[::-1] - 2 * config.decel_mps2 * lane_s
+    launch = np.minimum.accumulate(lim - 2 * config.accel_mps2 * lane_s) + 2 * config.accel_mps2 * lane_s
+    v = np.sqrt(np.minimum(brake, launch)[n : 2 * n])
+    profile = np.append(v, v[0])
+    profile.setflags(write=False)
+    return profile

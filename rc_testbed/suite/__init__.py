@@ -14,7 +14,10 @@ kind named as `"my_module:MY_KIND"` in the scenario.
 Task keywords are the fields of the kind's config dataclass (for example
 `OvertakeConfig`), plus the fields of `CommonConfig` (agents, pixels,
 image_size, fov_deg, render_quality, time_limit_s, reward, randomization,
-interface, latency_s) given flat. `track` may be a dict of `TrackConfig` fields;
+interface, latency_s) given flat. `track` may be a dict of `TrackConfig` fields
+(the rectangle), a shipped layout's name ("oval", "s_bend", "hairpin";
+assets/tracks/), a path to a layout file, or {"layout": name or path, ...field
+overrides} (world/track.py `make_track`);
 `randomization=True` turns on domain randomisation with default ranges, a group
 name or a list of groups turns on those groups (`suite.randomization.GROUPS`), a
 dict sets ranges. `interface` names the vehicle-interface profile of every car
@@ -40,7 +43,7 @@ from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import GROUPS, RandomizationConfig
 from rc_testbed.suite.registry import KINDS, TaskKind, register_kind, resolve_kind
 from rc_testbed.suite.rewards import RewardConfig
-from rc_testbed.world.track import TrackConfig
+from rc_testbed.world.track import make_track
 
 for _name, _kind in (
     ("lane_keep", track_tasks.LANE_KEEP),
@@ -144,8 +147,8 @@ def build_config(config_cls, kwargs: dict, where: str):
             common_kwargs["randomization"] = _randomization(common_kwargs["randomization"])
         if isinstance(common_kwargs.get("reward"), dict):
             common_kwargs["reward"] = RewardConfig(**common_kwargs["reward"])
-        if isinstance(kwargs.get("track"), dict):
-            kwargs["track"] = TrackConfig(**kwargs["track"])
+        if "track" in kwargs:
+            kwargs["track"] = make_track(kwargs["track"])
         return config_cls(**kwargs, common=dataclasses.replace(default_common, **common_kwargs))
     except TaskConfigError as err:
         raise TaskConfigError(f"{where}: {err}") from None

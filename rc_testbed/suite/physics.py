@@ -14,17 +14,20 @@ from rc_testbed.world.contact_watch import ContactWatch
 from rc_testbed.world.fleet import CarState, Fleet
 from rc_testbed.world.interface import CarInterface, InterfaceProfile
 from rc_testbed.world.prediction import rollout_pose, with_pose
-from rc_testbed.world.track import TrackConfig
+from rc_testbed.world.track import Track
 
 
 class RCPhysics(dm_mujoco.Physics):
     """Physics of a scene of RC cars on a track (or in an arena, which has a track too)."""
 
-    track: TrackConfig
+    track: Track
     fleet: Fleet
+    _touched: set[tuple[int, int]]
+    _states_key: tuple[float, bytes, bytes] | None  # the physical state `_states` were computed for
+    _states: list[CarState]
 
     @classmethod
-    def from_scene(cls, model: mujoco.MjModel, track: TrackConfig) -> RCPhysics:
+    def from_scene(cls, model: mujoco.MjModel, track: Track) -> RCPhysics:
         physics = cls.from_model(wrapper.MjModel(model))
         physics.track = track
         physics.fleet = Fleet(physics.model.ptr, track)
@@ -35,6 +38,8 @@ class RCPhysics(dm_mujoco.Physics):
             model, [h.body_id for h in fleet.handles], [h.geom_ids for h in fleet.handles], fleet.floor_geom
         )
         physics._touched = set()
+        physics._states_key = None
+        physics._states = []
         return physics
 
     def start_interfaces(self, profile: InterfaceProfile, rng: np.random.Generator) -> None:
@@ -89,6 +94,13 @@ class RCPhysics(dm_mujoco.Physics):
         self._touched = set()
         dt = float(self.model.opt.timestep)
         watch = self.contact_watch.in_reach(self.data.ptr, nstep * dt)
+        # dm_control's step, chunk by chunk, with its invalid-state check once per control step:
+        # the same MuJoCo calls in the same order (the physics is bit for bit the same), without
+        # its context manager's numpy work at every physics step of a watched approach.
+        with self.check_invalid_state():
+            self._step_chunks(nstep, dt, watch)
+
+    def _step_chunks(self, nstep: int, dt: float, watch: bool) -> None:
         remaining = nstep
         while remaining:
             now = float(self.data.time)
@@ -104,7 +116,10 @@ class RCPhysics(dm_mujoco.Physics):
                 chunk = remaining
             else:
                 chunk = min(remaining, max(1, math.ceil((next_event - now) / dt - 1e-6)))
-            super().step(chunk)
+            if self.legacy_step:
+                self._step_with_up_to_date_position_velocity(chunk)
+            else:
+                mujoco.mj_step(self.model.ptr, self.data.ptr, chunk)
             remaining -= chunk
             if watch:
                 self._touched.update(self.fleet.contacts(self.data.ptr))
@@ -126,7 +141,14 @@ class RCPhysics(dm_mujoco.Physics):
         return self.fleet.state(self.data.ptr, index)
 
     def car_states(self) -> list[CarState]:
-        return self.fleet.states(self.data.ptr)
+        """Every car's state now. A task asks two or three times per control step (its update, the
+        observation, the drivers): computed once per physical state, recognised by its time, qpos and
+        qvel, so a state set by hand (a reset, a placed car) is never served stale."""
+        data = self.data
+        key = (float(data.time), data.qpos.tobytes(), data.qvel.tobytes())
+        if key != self._states_key:
+            self._states_key, self._states = key, self.fleet.states(data.ptr)
+        return list(self._states)
 
     def contacts(self) -> list[tuple[int, int]]:
         """Pairs in contact now or at any physics step of the last `step` call.

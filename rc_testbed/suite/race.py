@@ -58,7 +58,7 @@ from rc_testbed.suite.registry import TaskKind
 from rc_testbed.suite.track_tasks import lane_index
 from rc_testbed.world.fleet import CAR_HALF_LENGTH_M, CAR_HALF_WIDTH_M, CarState
 from rc_testbed.world.scene import SceneConfig, build_model, pose_on_track, set_car_pose
-from rc_testbed.world.track import LANES, TrackConfig, in_lane, lane_center_offset, on_track
+from rc_testbed.world.track import LANES, Track, TrackConfig, in_lane, lane_center_offset, on_track
 
 N_CARS = 2
 RACE_STATUSES = ("running", "won", "lost", "off_track", "time_up")
@@ -72,7 +72,7 @@ RACE_REWARD = rewards.RewardConfig(off_lane_penalty=0.0, contact_penalty=1.0)
 class RaceConfig:
     """`track/race`: two cars, first past the line after `laps` laps wins."""
 
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: Track = field(default_factory=TrackConfig)
     laps: int = 2
     lanes: tuple[str, str] = ("inner", "outer")  # car 0's and car 1's lane on the grid
     grid_gap_m: float = 0.0  # car 1 starts this far behind car 0 along the track (centre to centre)
@@ -155,7 +155,7 @@ class Race(RCTask):
         self.car_status: tuple[str, ...] = ("running",) * N_CARS
         self._status_before: tuple[str, ...] = self.car_status
 
-    def distance_to_go_m(self, track: TrackConfig) -> np.ndarray:
+    def distance_to_go_m(self, track: Track) -> np.ndarray:
         """Per car, what is left to the finish line along the track (m)."""
         return self.config.laps * track.length_m + self.behind_m - self.progress_m
 

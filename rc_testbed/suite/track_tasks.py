@@ -52,6 +52,7 @@ from rc_testbed.world.scene import SceneConfig, build_model, pose_on_track, set_
 from rc_testbed.world.track import (
     LANE_INNER,
     LANE_OUTER,
+    Track,
     TrackConfig,
     corner_midpoints,
     in_lane,
@@ -61,6 +62,28 @@ from rc_testbed.world.track import (
 )
 
 LANE_NAMES = {"inner": LANE_INNER, "outer": LANE_OUTER}
+# The rectangle's place names by kind. On a layout that lacks them they mean the layout's
+# first section of that kind, so the scenario files' Case A ("bottom") and Case B
+# ("bottom_right") run unchanged on every layout.
+RECTANGLE_PLACE_KINDS = {
+    **{name: "straight" for name in straight_midpoints(TrackConfig())},
+    **{name: "corner" for name in corner_midpoints(TrackConfig())},
+}
+
+
+def location_s(track: Track, location: str) -> float:
+    """Arc length (m) of an overtaking place: a straight or corner the track names, "straight" or
+    "corner" (the track's first of that kind), or on a layout a rectangle place name (by its kind)."""
+    places = {"straight": straight_midpoints(track), "corner": corner_midpoints(track)}
+    named = {**places["straight"], **places["corner"]}
+    if location in named:
+        return named[location]
+    kind = location if location in places else RECTANGLE_PLACE_KINDS.get(location)
+    if kind is None:
+        raise ValueError(f"location must be one of {list(named)} or 'straight'/'corner', got {location!r}")
+    if not places[kind]:
+        raise ValueError(f"location {location!r} asks for a {kind}, but this track has no {kind} section")
+    return next(iter(places[kind].values()))
 
 
 def lane_index(name_or_index) -> int:
@@ -75,7 +98,7 @@ def lane_index(name_or_index) -> int:
 class LaneKeepConfig:
     """`track/lane_keep`: the ego laps in its lane; optionally a second scripted car half a lap ahead."""
 
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: Track = field(default_factory=TrackConfig)  # the rectangle or a layout (world/layout.py)
     n_cars: int = 1  # 2 adds a scripted car half a lap ahead in the other lane
     lane: str = "inner"  # ego's lane
     start_s_m: float | None = None  # None: random start anywhere on the lap
@@ -93,8 +116,10 @@ class OvertakeConfig:
     the free lane and return to its own lane without contact.
     """
 
-    track: TrackConfig = field(default_factory=TrackConfig)
-    location: str = "bottom"  # a straight (bottom, right, top, left) or a corner (bottom_right, ...)
+    track: Track = field(default_factory=TrackConfig)  # the rectangle or a layout (world/layout.py)
+    # A straight (bottom, right, top, left) or a corner (bottom_right, ...), a layout's section
+    # name, or "straight" / "corner"; see location_s.
+    location: str = "bottom"
     lane: str = "outer"  # lane of both cars at the start; the other lane is free
     speed_ratio: float = 0.0  # leader speed / ego reference speed; 0 = stationary
     reference_speed_mps: float = 5.0  # the expert's cruise speed the ratio refers to
@@ -106,9 +131,7 @@ class OvertakeConfig:
     common: CommonConfig = field(default_factory=lambda: CommonConfig(time_limit_s=25.0))
 
     def __post_init__(self):
-        known = list(straight_midpoints(self.track)) + list(corner_midpoints(self.track))
-        if self.location not in known:
-            raise ValueError(f"location must be one of {known}, got {self.location!r}")
+        location_s(self.track, self.location)  # a ValueError naming the valid places
         lane_index(self.lane)
         if not 0.0 <= self.speed_ratio < 1.0:
             raise ValueError(f"speed_ratio must be in [0, 1) (the leader is slower), got {self.speed_ratio}")
@@ -170,9 +193,8 @@ class Overtake(RCTask):
         self.passed = False
         self.min_gap_m = np.inf
 
-    def location_s(self, track: TrackConfig) -> float:
-        points = {**straight_midpoints(track), **corner_midpoints(track)}
-        return points[self.config.location]
+    def location_s(self, track: Track) -> float:
+        return location_s(track, self.config.location)
 
     def place_cars(self, physics: RCPhysics) -> None:
         track, c = physics.track, self.config

@@ -15,7 +15,8 @@ import numpy.typing as npt
 from rc_testbed.world import names
 from rc_testbed.world.commands import DriveTrainConfig, command_to_ctrl, validate_command
 from rc_testbed.world.scene import CarHandles, car_forward_speed, car_handles, car_pose, count_cars
-from rc_testbed.world.track import TrackConfig, track_coordinates
+from rc_testbed.world.track import Track
+from rc_testbed.world.track_point import pose_coordinates
 
 # Half the car's footprint width (tyre outer edges at 0.13 + 0.0225 m).
 CAR_HALF_WIDTH_M = 0.15
@@ -41,7 +42,7 @@ class CarState:
 class Fleet:
     """The cars of one scene: command them and read their states."""
 
-    def __init__(self, model: mujoco.MjModel, track: TrackConfig, drive: DriveTrainConfig | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, track: Track, drive: DriveTrainConfig | None = None) -> None:
         self.model = model
         self.track = track
         self.n_cars = count_cars(model)
@@ -74,7 +75,7 @@ class Fleet:
     def state(self, data: mujoco.MjData, index: int) -> CarState:
         h = self.handles[index]
         x, y, yaw = car_pose(data, h)
-        s, d, heading_error, curvature = track_coordinates(self.track, x, y, yaw)
+        s, d, heading_error, curvature = pose_coordinates(self.track, x, y, yaw)
         return CarState(
             index=index,
             x_m=x,
@@ -83,10 +84,10 @@ class Fleet:
             speed_mps=car_forward_speed(data, h),
             # Free-joint angular velocity is in the body frame; z is yaw rate on flat ground.
             yaw_rate_rad_s=float(data.qvel[h.qvel_adr + 5]),
-            s_m=float(s),
-            lateral_m=float(d),
-            heading_error_rad=float(heading_error),
-            curvature_1pm=float(curvature),
+            s_m=s,
+            lateral_m=d,
+            heading_error_rad=heading_error,
+            curvature_1pm=curvature,
         )
 
     def states(self, data: mujoco.MjData) -> list[CarState]:

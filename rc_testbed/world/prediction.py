@@ -17,7 +17,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from rc_testbed.world.fleet import CarState
-from rc_testbed.world.track import TrackConfig, track_coordinates
+from rc_testbed.world.track import Track
+from rc_testbed.world.track_point import pose_coordinates
 
 PREDICTION_STEP_S = 0.004
 
@@ -59,19 +60,19 @@ def rollout_pose(
 
 
 def with_pose(
-    track: TrackConfig, state: CarState, x_m: float, y_m: float, yaw_rad: float, yaw_rate_rad_s: float | None = None
+    track: Track, state: CarState, x_m: float, y_m: float, yaw_rad: float, yaw_rate_rad_s: float | None = None
 ) -> CarState:
     """`state` moved to a new pose, its track coordinates recomputed."""
-    s, d, heading_error, curvature = track_coordinates(track, x_m, y_m, yaw_rad)
+    s, d, heading_error, curvature = pose_coordinates(track, x_m, y_m, yaw_rad)
     yaw = float(np.angle(np.exp(1j * yaw_rad)))
     return dataclasses.replace(
         state,
         x_m=float(x_m),
         y_m=float(y_m),
         yaw_rad=yaw,
-        s_m=float(s),
-        lateral_m=float(d),
-        heading_error_rad=float(heading_error),
-        curvature_1pm=float(curvature),
+        s_m=s,
+        lateral_m=d,
+        heading_error_rad=heading_error,
+        curvature_1pm=curvature,
         yaw_rate_rad_s=state.yaw_rate_rad_s if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
     )

@@ -16,7 +16,7 @@ import numpy as np
 from rc_testbed import paths
 from rc_testbed.world import names
 from rc_testbed.world.commands import DriveTrainConfig
-from rc_testbed.world.track import LANE_INNER, LANE_OUTER, TrackConfig, centerline, lane_center_offset
+from rc_testbed.world.track import LANE_INNER, LANE_OUTER, Track, TrackConfig, centerline, lane_center_offset
 from rc_testbed.world.track_texture import floor_extent_m, rasterize_track
 
 # Red and blue as the paper's two cars, then more distinct colours for larger fleets.
@@ -32,9 +32,9 @@ CAR_COLORS = (
 
 @dataclass(frozen=True)
 class SceneConfig:
-    """What a scene contains. `n_cars` identical cars on `track`."""
+    """What a scene contains. `n_cars` identical cars on `track` (the rectangle or a layout)."""
 
-    track: TrackConfig = field(default_factory=TrackConfig)
+    track: Track = field(default_factory=TrackConfig)
     n_cars: int = 2
     texture_px_per_m: float = 40.0  # floor texture resolution (2.5 cm per texel)
     texture_seed: int = 0
@@ -101,13 +101,18 @@ def add_home_key(spec: mujoco.MjSpec, model: mujoco.MjModel, config: SceneConfig
 
 def _add_floor(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     image = rasterize_track(config.track, config.texture_px_per_m, config.texture_seed)
+    # MuJoCo puts a 2D texture's first row at the plane's +y edge, as rasterize_track does.
+    # The rectangle's floor has always been uploaded flipped, so mirrored in y; its
+    # geometry is symmetric in y, only the dash phase and the grain differ, and it stays
+    # so that its renders (and the datasets and policies made from them) are unchanged.
+    if isinstance(config.track, TrackConfig):
+        image = np.flipud(image)
     height, width, _ = image.shape
     texture = spec.add_texture()
     texture.name = "track_texture"
     texture.type = mujoco.mjtTexture.mjTEXTURE_2D
     texture.width, texture.height, texture.nchannel = width, height, 3
-    # MuJoCo stores 2D textures bottom row first relative to our top-first image.
-    texture.data = np.ascontiguousarray(np.flipud(image)).tobytes()
+    texture.data = np.ascontiguousarray(image).tobytes()
     material = spec.add_material()
     material.name = "track_material"
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "track_texture"
@@ -144,7 +149,7 @@ def _add_sky_and_light(spec: mujoco.MjSpec) -> None:
     light.castshadow = False  # shadows cost ~15x on software GL; gl.apply_render_quality turns them on
 
 
-def pose_on_track(track: TrackConfig, s: float, d: float) -> tuple[float, float, float]:
+def pose_on_track(track: Track, s: float, d: float) -> tuple[float, float, float]:
     """World pose (x, y, yaw) of a car at arc length `s` and lateral offset `d`, facing forward."""
     x, y, heading, _ = centerline(track, s, d)
     return float(x), float(y), float(heading)

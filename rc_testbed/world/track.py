@@ -10,15 +10,24 @@ Track coordinates of a point:
   d        signed lateral offset from the centre line, metres, positive to the
            left of the driving direction (towards the infield)
 Lanes: `LANE_INNER` (left of the centre line, d > 0) and `LANE_OUTER` (d < 0).
+
+Every function takes a `Track`: this rectangle (`TrackConfig`, exact closed forms,
+the paper's circuit) or a `TrackLayout` (world/layout.py: a centre line read from
+a file, sampled every 5 cm), with the same conventions for both.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
 from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
+
+from rc_testbed.world.layout import TrackLayout, kind_runs, load_layout, scaled_layout
+from rc_testbed.world.spline_path import path_point, point_at, project_on_path, project_point
 
 LANE_INNER = 0
 LANE_OUTER = 1
@@ -65,7 +74,47 @@ class TrackConfig:
         return asdict(self)
 
 
-def lane_center_offset(track: TrackConfig, lane: int) -> float:
+# A circuit: the rounded rectangle, or a layout read from a file.
+Track = TrackConfig | TrackLayout
+RECTANGLE = "rectangle"  # the track name that means the default TrackConfig
+
+
+def make_track(value: Track | str | Mapping[str, Any] | None) -> Track:
+    """The track a task keyword names.
+
+    None or "rectangle": the paper's rectangle; another string: a shipped layout name
+    or a .toml/.csv path; a dict: {"layout": name or path, "scale": factor (optional),
+    **layout fields to override}, a layout's `to_dict()`, or `TrackConfig` fields.
+    """
+    if value is None:
+        return TrackConfig()
+    if isinstance(value, (TrackConfig, TrackLayout)):
+        return value
+    if isinstance(value, str):
+        return TrackConfig() if value == RECTANGLE else load_layout(value)
+    if isinstance(value, Mapping):
+        return track_from_dict(value)
+    raise TypeError(f"track must be a name, a layout file, a dict or a TrackConfig, got {value!r}")
+
+
+def track_from_dict(data: Mapping[str, Any]) -> Track:
+    """Inverse of `to_dict` for both kinds of track (as stored beside every episode), plus {"layout": ...}."""
+    if "layout" in data:
+        overrides = {k: v for k, v in data.items() if k not in ("layout", "scale")}
+        layout = load_layout(str(data["layout"]), **overrides)
+        return scaled_layout(layout, float(data["scale"])) if "scale" in data else layout
+    if "points" in data:
+        return TrackLayout.from_dict(dict(data))
+    known = {f.name for f in fields(TrackConfig)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise TypeError(
+            f"unknown track field(s) {unknown}; a rectangle takes {sorted(known)}, a layout file {{'layout': name}}"
+        )
+    return TrackConfig(**data)
+
+
+def lane_center_offset(track: Track, lane: int) -> float:
     """Lateral offset (m) of a lane's centre line."""
     if lane not in LANES:
         raise ValueError(f"lane must be one of {LANES} (LANE_INNER, LANE_OUTER), got {lane!r}")
@@ -95,14 +144,17 @@ def _segments(track: TrackConfig) -> list[_Segment]:
 
 
 def centerline(
-    track: TrackConfig, s: npt.ArrayLike, d: npt.ArrayLike = 0.0
+    track: Track, s: npt.ArrayLike, d: npt.ArrayLike = 0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Point at arc length `s` (m) and lateral offset `d` (m).
 
     Returns (x, y, heading, curvature) arrays, where heading (rad) is the driving
     direction and curvature (1/m) is that of the offset path (1 / (R - d) in the
-    corners, 0 on straights). `s` wraps around the lap.
+    rectangle's corners, 0 on straights; k / (1 - k d) on a layout whose centre
+    line has curvature k). `s` wraps around the lap.
     """
+    if isinstance(track, TrackLayout):
+        return _layout_centerline(track, s, d)
     s = cast(np.ndarray, np.mod(np.asarray(s, dtype=float), track.length_m))
     d = np.broadcast_to(np.asarray(d, dtype=float), s.shape)
     x, y, heading, curvature = (np.zeros(s.shape) for _ in range(4))
@@ -130,12 +182,16 @@ def centerline(
     return x, y, heading, curvature
 
 
-def project(track: TrackConfig, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+def project(track: Track, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Track coordinates (s, d) of world points (m): the nearest centre-line point.
 
-    Exact: each of the nine pieces of the centre line (straights and quarter
-    arcs) is projected onto in closed form and the nearest one wins.
+    Rectangle: exact, each of the nine pieces of the centre line (straights and
+    quarter arcs) is projected onto in closed form and the nearest one wins.
+    Layout: the nearest sample, then Newton's method onto the interpolated centre
+    line, so `centerline(track, *project(track, x, y))` returns (x, y).
     """
+    if isinstance(track, TrackLayout):
+        return _layout_project(track, x, y)
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     r = track.corner_radius_m
@@ -165,7 +221,7 @@ def project(track: TrackConfig, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.
 
 
 def track_coordinates(
-    track: TrackConfig, x: npt.ArrayLike, y: npt.ArrayLike, yaw: npt.ArrayLike
+    track: Track, x: npt.ArrayLike, y: npt.ArrayLike, yaw: npt.ArrayLike
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(s, d, heading_error, curvature) of poses; heading error in (-pi, pi]."""
     s, d = project(track, x, y)
@@ -180,7 +236,7 @@ def wrap_angle(angle: npt.ArrayLike) -> np.ndarray:
     return wrapped
 
 
-def progress_delta(track: TrackConfig, s_prev: npt.ArrayLike, s_now: npt.ArrayLike) -> np.ndarray:
+def progress_delta(track: Track, s_prev: npt.ArrayLike, s_now: npt.ArrayLike) -> np.ndarray:
     """Signed arc length travelled between two projections, safe across the lap wrap.
 
     Positive forward, negative backwards; assumes less than half a lap per call.
@@ -190,32 +246,40 @@ def progress_delta(track: TrackConfig, s_prev: npt.ArrayLike, s_now: npt.ArrayLi
     return delta
 
 
-def gap_ahead(track: TrackConfig, s_from: npt.ArrayLike, s_to: npt.ArrayLike) -> np.ndarray:
+def gap_ahead(track: Track, s_from: npt.ArrayLike, s_to: npt.ArrayLike) -> np.ndarray:
     """Arc length (m) from `s_from` forward to `s_to`, in [0, length)."""
     gap: np.ndarray = np.mod(np.asarray(s_to) - np.asarray(s_from), track.length_m)
     return gap
 
 
-def in_lane(track: TrackConfig, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> np.ndarray:
+def in_lane(track: Track, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> np.ndarray:
     """True where a car centred at offset `d` lies wholly inside `lane`."""
     centre = lane_center_offset(track, lane)
     return np.abs(np.asarray(d) - centre) <= 0.5 * track.lane_width_m - car_half_width_m
 
 
-def on_track(track: TrackConfig, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> np.ndarray:
+def on_track(track: Track, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> np.ndarray:
     """True where a car centred at offset `d` has some part on the track surface."""
     on: np.ndarray = np.abs(np.asarray(d)) <= track.half_width_m + car_half_width_m
     return on
 
 
-def segment_kind(track: TrackConfig, s: npt.ArrayLike) -> np.ndarray:
-    """'straight' or 'corner' for arc lengths `s` (vectorised, returns an array of str)."""
+def segment_kind(track: Track, s: npt.ArrayLike) -> np.ndarray:
+    """'straight' or 'corner' for arc lengths `s` (vectorised, returns an array of str).
+
+    Rectangle: the arcs. Layout: stretches whose centre-line radius is under
+    1 / layout.CORNER_CURVATURE_1PM (10 m), as `layout.classify_samples` finds them.
+    """
+    if isinstance(track, TrackLayout):
+        return track.kind_at(s)
     _, _, _, k = centerline(track, s)
     return np.where(k > 0, "corner", "straight")
 
 
-def straight_midpoints(track: TrackConfig) -> dict[str, float]:
-    """Arc length of the middle of each straight, keyed by name."""
+def straight_midpoints(track: Track) -> dict[str, float]:
+    """Arc length of the middle of each straight, keyed by name (a layout's straight sections)."""
+    if isinstance(track, TrackLayout):
+        return _layout_places(track, "straight")
     starts = _cumulative_starts(track)
     return {
         "bottom": 0.0,
@@ -225,8 +289,10 @@ def straight_midpoints(track: TrackConfig) -> dict[str, float]:
     }
 
 
-def corner_midpoints(track: TrackConfig) -> dict[str, float]:
-    """Arc length of the apex (middle) of each corner, keyed by name."""
+def corner_midpoints(track: Track) -> dict[str, float]:
+    """Arc length of the apex (middle) of each corner, keyed by name (a layout's corner sections)."""
+    if isinstance(track, TrackLayout):
+        return _layout_places(track, "corner")
     starts = _cumulative_starts(track)
     q = 0.25 * np.pi * track.corner_radius_m
     return {
@@ -237,8 +303,12 @@ def corner_midpoints(track: TrackConfig) -> dict[str, float]:
     }
 
 
-def corner_entries(track: TrackConfig) -> np.ndarray:
+def corner_entries(track: Track) -> np.ndarray:
     """Arc length where each corner begins, in driving order."""
+    if isinstance(track, TrackLayout):
+        path = track.path
+        runs = kind_runs(track.corner_flags)
+        return np.array([np.mod(a * path.spacing_m, path.length_m) for kind, a, _ in runs if kind == "corner"])
     starts = _cumulative_starts(track)
     return np.array([starts[1], starts[3], starts[5], starts[7]])
 
@@ -250,3 +320,41 @@ def _cumulative_starts(track: TrackConfig) -> list[float]:
         starts.append(total)
         total += length
     return starts
+
+
+# ----- layouts: the same functions on a sampled centre line ------------------------------
+
+
+def _layout_centerline(
+    track: TrackLayout, s: npt.ArrayLike, d: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    if np.ndim(s) == 0 and np.ndim(d) == 0:  # one pose: floats (a control step's hot path)
+        d_f = float(cast(float, d))
+        x0, y0, h, k, _, _ = point_at(track.path, float(cast(float, s)))
+        point = (
+            x0 - math.sin(h) * d_f,
+            y0 + math.cos(h) * d_f,
+            math.pi - (math.pi - h) % (2 * math.pi),
+            k / (1.0 - k * d_f),
+        )
+        return cast(tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple(np.asarray(v) for v in point))
+    s_arr, d_arr = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(d, dtype=float))
+    x, y, heading, k_arr, _, _ = path_point(track.path, s_arr.ravel())
+    d_flat = d_arr.ravel()
+    x, y = x - np.sin(heading) * d_flat, y + np.cos(heading) * d_flat
+    curvature = k_arr / (1.0 - k_arr * d_flat)
+    shape = s_arr.shape
+    return x.reshape(shape), y.reshape(shape), wrap_angle(heading).reshape(shape), curvature.reshape(shape)
+
+
+def _layout_project(track: TrackLayout, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    if np.ndim(x) == 0 and np.ndim(y) == 0:
+        s_f, d_f = project_point(track.path, float(cast(float, x)), float(cast(float, y)))
+        return np.asarray(s_f), np.asarray(d_f)
+    x_arr, y_arr = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    s, d = project_on_path(track.path, x_arr.ravel(), y_arr.ravel())
+    return s.reshape(x_arr.shape), d.reshape(x_arr.shape)
+
+
+def _layout_places(track: TrackLayout, kind: str) -> dict[str, float]:
+    return {name: fraction * track.length_m for name, k, fraction in track.sections if k == kind}

@@ -1,0 +1,111 @@
+"""Track coordinates of one pose in plain floats: the per-step hot path of every task.
+
+`track.track_coordinates` works on arrays; called on one car's pose it spends about
+0.15 ms in numpy overhead (nine masked pieces, broadcasting, wrapping), which was most
+of a control step's Python cost: each step projects every car two or three times
+(its state, the expert's prediction). For the rectangle the same closed forms are
+evaluated here with `math` on floats, the pieces built once per track; the results
+equal the array version's (tests/test_world_track_point.py compares them on random poses,
+corners, seams and piece boundaries included). A layout goes to track.py, whose own float
+path for one pose is world/spline_path.py.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+from rc_testbed.world.track import Track, TrackConfig, centerline, project, track_coordinates
+
+_HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
+
+# One piece: (is_line, start s, length, px or cx, py or cy, ux or angle0, uy (lines)).
+_Piece = tuple[bool, float, float, float, float, float, float]
+
+
+@functools.lru_cache(maxsize=64)
+def _pieces(track: TrackConfig) -> tuple[_Piece, ...]:
+    """The nine pieces of the rounded rectangle (track._segments), with their start arc lengths."""
+    a, b, r = track.straight_x_m / 2, track.straight_y_m / 2, track.corner_radius_m
+    quarter = _HALF_PI * r
+    raw = [
+        (True, a, 0.0, -b - r, 1.0, 0.0),
+        (False, quarter, a, -b, -_HALF_PI, 0.0),
+        (True, 2 * b, a + r, -b, 0.0, 1.0),
+        (False, quarter, a, b, 0.0, 0.0),
+        (True, 2 * a, a, b + r, -1.0, 0.0),
+        (False, quarter, -a, b, _HALF_PI, 0.0),
+        (True, 2 * b, -a - r, b, 0.0, -1.0),
+        (False, quarter, -a, -b, math.pi, 0.0),
+        (True, a, -a, -b - r, 1.0, 0.0),
+    ]
+    pieces, start = [], 0.0
+    for is_line, length, p, q, u, v in raw:
+        pieces.append((is_line, start, length, p, q, u, v))
+        start += length
+    return tuple(pieces)
+
+
+def wrap(angle: float) -> float:
+    """An angle (rad) wrapped to (-pi, pi], as track.wrap_angle."""
+    return math.pi - (math.pi - angle) % _TWO_PI
+
+
+def project_point(track: Track, x: float, y: float) -> tuple[float, float]:
+    """(s, d) of one point: `track.project` in floats (the nearest piece, the earlier one on a tie)."""
+    if not isinstance(track, TrackConfig):
+        s_array, d_array = project(track, x, y)
+        return float(s_array), float(d_array)
+    r = track.corner_radius_m
+    best, s, d = math.inf, 0.0, 0.0
+    for is_line, start, length, p, q, u, v in _pieces(track):
+        if is_line:
+            along = min(max((x - p) * u + (y - q) * v, 0.0), length)
+            lateral = -(x - p) * v + (y - q) * u
+            dist = math.hypot((x - p) - along * u, (y - q) - along * v)
+        else:
+            rel = wrap(math.atan2(y - q, x - p) - u)
+            sweep = min(max(rel, 0.0), _HALF_PI)
+            along = r * sweep
+            dist = math.hypot(x - (p + r * math.cos(u + sweep)), y - (q + r * math.sin(u + sweep)))
+            lateral = r - math.hypot(x - p, y - q)
+        if dist < best:
+            best, s, d = dist, start + along, lateral
+    return s % track.length_m, d
+
+
+def centerline_point(track: Track, s: float, d: float = 0.0) -> tuple[float, float, float, float]:
+    """(x, y, heading, curvature) at arc length `s` and offset `d`: `track.centerline` in floats."""
+    if not isinstance(track, TrackConfig):
+        x, y, h, k = centerline(track, s, d)
+        return float(x), float(y), float(h), float(k)
+    s %= track.length_m
+    r = track.corner_radius_m
+    out = (0.0, 0.0, 0.0, 0.0)
+    # The piece whose [start, start + length) holds s (lines a hair longer); the later one wins, as there.
+    for is_line, start, length, p, q, u, v in _pieces(track):
+        if s >= start and s < start + length + (1e-12 if is_line else 0.0):
+            local = s - start
+            if is_line:
+                hx, hy, heading, curvature = p + u * local, q + v * local, math.atan2(v, u), 0.0
+            else:
+                angle = u + local / r
+                hx, hy, heading, curvature = (
+                    p + r * math.cos(angle),
+                    q + r * math.sin(angle),
+                    angle + _HALF_PI,
+                    1.0 / (r - d),
+                )
+            out = (hx - math.sin(heading) * d, hy + math.cos(heading) * d, wrap(heading), curvature)
+    return out
+
+
+def pose_coordinates(track: Track, x: float, y: float, yaw: float) -> tuple[float, float, float, float]:
+    """(s, d, heading_error, curvature) of one pose: `track_coordinates` in floats."""
+    if not isinstance(track, TrackConfig):
+        s_a, d_a, e_a, k_a = track_coordinates(track, x, y, yaw)
+        return float(s_a), float(d_a), float(e_a), float(k_a)
+    s, d = project_point(track, x, y)
+    _, _, heading, curvature = centerline_point(track, s, d)
+    return s, d, wrap(yaw - heading), curvature
