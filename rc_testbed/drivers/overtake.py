@@ -206,15 +206,19 @@ class OvertakeDriver:
                 desired = c.follow_gap_m + c.follow_headway_s * max(blocker.speed_mps, 0.0)
                 v = min(v, max(blocker.speed_mps + c.follow_gain_1ps * (gap - desired), 0.0))
         else:
+            # During a change both ends' profiles hold: which is the tighter path depends on the corner's
+            # direction (on the rectangle every corner turns left, the larger offset; a layout's concave
+            # corners turn right).
+            ends: tuple[float, ...]
             if self.phase == "pass":
-                reference = profile_d = self.free_m
+                reference = self.free_m
+                ends = (self.free_m,)
             else:
                 change = self._change
                 assert change is not None  # set by _start_change on entering change_lane or merge_back
                 reference = lambda s: float(change.offset(self.track, s))  # noqa: E731
-                # CCW corners all turn left: the larger offset is the tighter path.
-                profile_d = max(change.from_m, change.to_m)
-            v = keeper.target_speed(ego, profile_d, cruise_speed_mps=c.pass_speed_mps)
+                ends = (change.from_m, change.to_m)
+            v = min(keeper.target_speed(ego, d, cruise_speed_mps=c.pass_speed_mps) for d in ends)
             if self.phase == "change_lane":  # always from my lane to the free one
                 v = min(v, self._approach_speed(self._passed_car(others)))
         v = min(v, self._envelope(ego, others))
