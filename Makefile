@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "torch==2.13.0" || $(BIN)/python -m pip install --quiet "torch>=2.2"
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray,export,teleop,multiagent]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,export,teleop,multiagent,rl]"
 	touch $(STAMP)
 
 setup: $(STAMP)

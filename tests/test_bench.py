@@ -109,3 +109,14 @@ def test_physics_bench_sets_each_task_against_raw_mujoco_on_its_own_model():
         # that timed raw MuJoCo twice, or the task twice, would give 1.
         assert 0.02 < fraction < 0.98, (task, fraction)
         assert figures[f"physics.task.{task}.raw_steps_per_s"] > figures[f"physics.task.{task}.steps_per_s"]
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_vector_bench_sets_two_workers_against_one_env_in_the_same_run():
+    out = _bench("vector", timeout=600)
+    figures = {f["name"]: f["value"] for f in json.loads(out.stdout)["figures"]}
+    for name in ("one_env_pixels_steps_per_s", "async2_pixels_steps_per_s", "sync2_pixels_steps_per_s"):
+        assert figures[f"vector.{name}"] > 0, name
+    # Two workers share one machine's cores: more than twice one env would mean the bench timed nothing.
+    assert 0.2 < figures["vector.async2_speedup"] < 2.2

@@ -17,6 +17,7 @@ POSTCONDITIONS = {
     "FisheyeRenderer(model": "assert images.shape == (1, 160, 160, 3) and images.std() > 5, 'a uniform image'",
     'suite.load("track", "overtake_corner"': "assert env.task.status == 'off_track', env.task.status",
     "h5py.File(": "assert images.ndim == 4 and len(steering) == len(gate) and config",
+    'gymnasium.make_vec("rc_testbed/LaneKeep-v1"': "assert obs['fisheye'].shape == (2, 160, 160, 3) and step == 199",
 }
 
 

@@ -1,0 +1,270 @@
+"""Vector environments and flat observations for learners (rc_testbed/suite/gym_adapter.py, wrappers.py).
+
+What Gymnasium promises about vector envs, checked on the installed version: how
+`make_vec` starts its workers, which seed each sub-environment gets, what the step
+after an episode's end returns (next-step autoreset), and that a seed and a list
+of actions give the same observations twice, sync or async.
+"""
+
+import multiprocessing
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
+
+from rc_testbed import suite
+from rc_testbed.suite import gym_adapter
+from rc_testbed.suite.wrappers import FlatState, flatten_state, state_layout
+
+LANE_KEEP = "rc_testbed/LaneKeep-v1"
+SHORT = {"time_limit_s": 0.2}  # 5 control steps: episodes end inside a test
+SINGLE_AGENT_TASKS = suite.ALL_TASKS
+
+
+def actions(steps, num_envs, seed=0):
+    """The same random [steering, throttle] batches for every run that asks with the same seed."""
+    rng = np.random.default_rng(seed)
+    return (rng.uniform(-1, 1, (steps, num_envs, 2)) * [0.3, 1.0]).astype(np.float32)
+
+
+def vector_trace(envs, seed, batches):
+    obs, _ = envs.reset(seed=seed)
+    trace = [obs]
+    for batch in batches:
+        obs, *_ = envs.step(batch)
+        trace.append(obs)
+    envs.close()
+    return trace
+
+
+def assert_same_observations(a, b):
+    assert len(a) == len(b)
+    for first, second in zip(a, b):
+        assert first.keys() == second.keys()
+        for name in first:
+            np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+
+
+# ----- starting the workers ---------------------------------------------------------
+
+
+def test_make_vec_without_a_mode_gives_async_envs_with_spawned_workers():
+    envs = gymnasium.make_vec(LANE_KEEP, num_envs=2, task_kwargs=SHORT)
+    try:
+        assert isinstance(envs, AsyncVectorEnv)
+        assert envs.context == "spawn"
+        assert all(isinstance(p, multiprocessing.context.SpawnProcess) for p in envs.processes)
+        obs, info = envs.reset(seed=0)
+        assert obs["pose"].shape == (2, 3) and list(info["status"]) == ["running", "running"]
+        obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 2), dtype=np.float32))
+        assert reward.shape == (2,) and terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+    finally:
+        envs.close()
+
+
+def test_vector_keywords_pass_through_the_vector_entry_point():
+    envs = gymnasium.make_vec(LANE_KEEP, num_envs=2, context="forkserver", autoreset_mode="SameStep", flat_state=True)
+    try:
+        assert envs.context == "forkserver"
+        assert envs.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+        assert envs.single_observation_space == gymnasium.spaces.Box(-np.inf, np.inf, (7,), np.float32)
+    finally:
+        envs.close()
+
+
+def test_a_pixel_env_made_in_a_forked_process_warns_and_one_made_here_does_not():
+    def make_and_report(queue):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            gym_adapter.RCGymEnv("track", "lane_keep", {"pixels": True}).close()
+        queue.put([str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)])
+
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=make_and_report, args=(queue,))
+    child.start()
+    messages = queue.get(timeout=120)
+    child.join(timeout=60)
+    assert len(messages) == 1 and "spawn" in messages[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        gym_adapter.RCGymEnv("track", "lane_keep", {"pixels": True}).close()
+
+
+# ----- seeds --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("domain,task", SINGLE_AGENT_TASKS)
+def test_reset_with_a_seed_reseeds_the_task_whatever_ran_before(domain, task):
+    name = gym_adapter.env_id(domain, task)
+    batches = actions(10, 1)[:, 0]
+
+    def trajectory(env):
+        obs, _ = env.reset(seed=7)
+        trace = [obs]
+        for action in batches:
+            obs, _, terminated, truncated, _ = env.step(action)
+            trace.append(obs)
+            if terminated or truncated:
+                break
+        return trace
+
+    used = gymnasium.make(name, task_kwargs={"random": 1})
+    used.reset(seed=3)
+    for action in actions(20, 1, seed=5)[:, 0]:
+        used.step(action)
+    fresh = gymnasium.make(name)
+    assert_same_observations(trajectory(used), trajectory(fresh))
+    # Seed 7 starts the episode that the suite's random=7 starts with.
+    timestep = suite.load(domain, task, task_kwargs={"random": 7}).reset()
+    np.testing.assert_array_equal(fresh.reset(seed=7)[0]["pose"], timestep.observation["pose"])
+    used.close()
+    fresh.close()
+
+
+def test_reset_with_a_seed_also_redraws_domain_randomisation():
+    def friction_after_reset(env, seed):
+        env.reset(seed=seed)
+        return env.unwrapped.dm_env.physics.model.geom_friction[:, 0].copy()
+
+    env = gymnasium.make(LANE_KEEP, task_kwargs={"randomization": True})
+    first = friction_after_reset(env, 4)
+    friction_after_reset(env, 5)
+    np.testing.assert_array_equal(friction_after_reset(env, 4), first)
+    env.close()
+
+
+def test_sub_env_i_gets_seed_plus_i_and_runs_repeat_exactly_sync_or_async():
+    seed, batches = 11, actions(12, 2)
+    sync_a = vector_trace(gymnasium.make_vec(LANE_KEEP, 2, vectorization_mode="sync", task_kwargs=SHORT), seed, batches)
+    sync_b = vector_trace(gymnasium.make_vec(LANE_KEEP, 2, vectorization_mode="sync", task_kwargs=SHORT), seed, batches)
+    spawned = gymnasium.make_vec(
+        LANE_KEEP, 2, vectorization_mode="async", vector_kwargs={"context": "spawn"}, task_kwargs=SHORT
+    )
+    async_ = vector_trace(spawned, seed, batches)
+    assert_same_observations(sync_a, sync_b)
+    assert_same_observations(sync_a, async_)  # 12 steps: across two autoresets as well
+    for i in range(2):
+        single = gymnasium.make(LANE_KEEP, task_kwargs=SHORT)
+        obs, _ = single.reset(seed=seed + i)
+        for name in obs:
+            np.testing.assert_array_equal(sync_a[0][name][i], obs[name], err_msg=name)
+        single.close()
+    assert not np.allclose(sync_a[0]["pose"][0], sync_a[0]["pose"][1])
+
+
+# ----- autoreset ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_the_step_after_an_episode_ends_returns_the_reset_observation(mode):
+    """Gymnasium's default next-step autoreset, as the module docstring states it."""
+    seed, batches = 20, actions(6, 2)
+    vector_kwargs = {"context": "spawn"} if mode == "async" else {}
+    envs = gymnasium.make_vec(LANE_KEEP, 2, vectorization_mode=mode, vector_kwargs=vector_kwargs, task_kwargs=SHORT)
+    assert envs.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    envs.reset(seed=seed)
+    steps = [envs.step(batch) for batch in batches]
+    envs.close()
+    for _, _, terminated, truncated, _ in steps[:4]:
+        assert not terminated.any() and not truncated.any()
+    obs, reward, terminated, truncated, info = steps[4]  # 5 x 40 ms: the time limit
+    assert truncated.all() and not terminated.any() and list(info["status"]) == ["time_up", "time_up"]
+    obs, reward, terminated, truncated, info = steps[5]  # the action was ignored; the envs reset
+    assert not truncated.any() and not terminated.any()
+    np.testing.assert_array_equal(reward, [0.0, 0.0])
+    np.testing.assert_array_equal(obs["progress"], [[0.0], [0.0]])
+    for i in range(2):
+        # What sub-env i returns is its own second episode: reset without a seed, continuing seed + i.
+        single = gymnasium.make(LANE_KEEP, task_kwargs=SHORT)
+        single.reset(seed=seed + i)
+        for batch in batches[:5]:
+            single.step(batch[i])
+        second, _ = single.reset()
+        for name in second:
+            np.testing.assert_array_equal(obs[name][i], second[name], err_msg=name)
+        single.close()
+
+
+# ----- pixels ---------------------------------------------------------------------------
+
+
+@pytest.mark.render
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["vector_entry_point", "sync"])
+def test_pixel_vector_envs_render_one_fisheye_per_sub_env(mode):
+    envs = gymnasium.make_vec(LANE_KEEP, 2, vectorization_mode=mode, task_kwargs={"pixels": True})
+    assert isinstance(envs, AsyncVectorEnv if mode == "vector_entry_point" else SyncVectorEnv)
+    trace = vector_trace(envs, 0, actions(5, 2))
+    images = trace[-1]["fisheye"]
+    assert images.shape == (2, 160, 160, 3) and images.dtype == np.uint8
+    assert images[:, 80, 80].sum() > 0 and not np.array_equal(images[0], images[1])
+    # Sub-env 0 sees what a single env with its seed sees.
+    single = gymnasium.make(LANE_KEEP, task_kwargs={"pixels": True})
+    obs, _ = single.reset(seed=0)
+    np.testing.assert_array_equal(trace[0]["fisheye"][0], obs["fisheye"])
+    single.close()
+
+
+# ----- flat observations ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("domain,task", SINGLE_AGENT_TASKS)
+def test_flat_state_is_every_state_term_in_key_order_as_float32(domain, task):
+    raw = gymnasium.make(gym_adapter.env_id(domain, task))
+    flat = gymnasium.make(gym_adapter.env_id(domain, task), flat_state=True)
+    raw_obs, _ = raw.reset(seed=2)
+    flat_obs, _ = flat.reset(seed=2)
+    layout = flat.get_wrapper_attr("layout")
+    assert [t.name for t in layout] == sorted(raw_obs)  # no image here: every term, sorted by name
+    assert layout[0].start == 0 and all(a.stop == b.start for a, b in zip(layout, layout[1:]))
+    assert flat.observation_space.shape == (layout[-1].stop,) and flat_obs.dtype == np.float32
+    expected = np.concatenate([np.ravel(raw_obs[name]) for name in sorted(raw_obs)]).astype(np.float32)
+    np.testing.assert_array_equal(flat_obs, expected)
+    for term in layout:
+        term_values = flat_obs[term.start : term.stop].reshape(term.shape)
+        np.testing.assert_array_equal(term_values, raw_obs[term.name].astype(np.float32))
+    raw.close()
+    flat.close()
+
+
+def test_flat_state_keeps_the_named_terms_and_says_which_exist():
+    env = gymnasium.make("rc_testbed/LaneKeepTwoCars-v1", flat_state=["speed", "others", "lateral_offset"])
+    assert [t.name for t in env.get_wrapper_attr("layout")] == ["lateral_offset", "others", "speed"]
+    assert env.observation_space.shape == (6,)
+    env.close()
+    with pytest.raises(ValueError, match="state terms are .*heading_error"):
+        gymnasium.make(LANE_KEEP, flat_state=["sped"])
+    with pytest.raises(TypeError, match="list of term names"):
+        gymnasium.make(LANE_KEEP, flat_state="speed")
+    with pytest.raises(TypeError, match="Dict observation space"):
+        FlatState(FlatState(gym_adapter.RCGymEnv("track", "lane_keep")))
+
+
+def test_flat_state_with_pixels_is_a_dict_of_the_state_and_the_image():
+    source = gymnasium.spaces.Dict(
+        {
+            "speed": gymnasium.spaces.Box(-np.inf, np.inf, (1,), np.float64),
+            "rangefinder": gymnasium.spaces.Box(0.0, 4.0, (3,), np.float64),
+            "fisheye": gymnasium.spaces.Box(0, 255, (8, 8, 3), np.uint8),
+        }
+    )
+    layout = state_layout(source)
+    assert [(t.name, t.start, t.stop) for t in layout] == [("rangefinder", 0, 3), ("speed", 3, 4)]
+    observation = {"speed": np.array([2.5]), "rangefinder": np.array([1.0, 2.0, 3.0]), "fisheye": np.zeros((8, 8, 3))}
+    np.testing.assert_array_equal(flatten_state(observation, layout), np.float32([1.0, 2.0, 3.0, 2.5]))
+
+    class Fake(gymnasium.Env):
+        observation_space = source
+        action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    wrapped = FlatState(Fake())
+    assert set(wrapped.observation_space.spaces) == {"state", "fisheye"}
+    assert wrapped.observation_space["fisheye"] is source["fisheye"]
+    state = wrapped.observation_space["state"]
+    np.testing.assert_array_equal(state.low, [0.0, 0.0, 0.0, -np.inf])
+    np.testing.assert_array_equal(state.high, [4.0, 4.0, 4.0, np.inf])
+    out = wrapped.observation(observation)
+    assert out["fisheye"] is observation["fisheye"] and out["state"].dtype == np.float32
