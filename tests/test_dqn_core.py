@@ -82,7 +82,7 @@ def _params(net):
 
 
 def test_hard_target_update_every_k():
-    agent = DQNAgent(DQNConfig(hidden=(16, 16), target_update_every=3, lr=1e-2))
+    agent = DQNAgent(DQNConfig(hidden=(16, 16), target_update_every=3, lr=1e-2, tau=None, history=1))
     start = _params(agent.target).clone()
     agent.update(_batch())
     agent.update(_batch(seed=1))
@@ -94,14 +94,14 @@ def test_hard_target_update_every_k():
 
 def test_polyak_update():
     torch.manual_seed(0)
-    agent = DQNAgent(DQNConfig(hidden=(8,)))
+    agent = DQNAgent(DQNConfig(hidden=(8,), history=1))
     target_before = _params(agent.target).clone()
     with torch.no_grad():
         for p in agent.online.parameters():
             p.add_(1.0)
     soft_update(agent.target, agent.online, 0.25)
     torch.testing.assert_close(_params(agent.target), target_before + 0.25)
-    agent = DQNAgent(DQNConfig(hidden=(8,), tau=0.1, lr=1e-2))
+    agent = DQNAgent(DQNConfig(hidden=(8,), tau=0.1, lr=1e-2, history=1))
     before = _params(agent.target).clone()
     agent.update(_batch())
     online = _params(agent.online)
@@ -116,7 +116,7 @@ def test_epsilon_schedule():
 
 
 def test_checkpoint_round_trip_weights_only(tmp_path):
-    config = DQNConfig(hidden=(32, 16), seed=3, task_kwargs={"rangefinder_noise_m": 0.02})
+    config = DQNConfig(hidden=(32, 16), seed=3, history=1, task_kwargs={"rangefinder_noise_m": 0.02})
     agent = DQNAgent(config)
     agent.update(_batch())
     path = agent.save(tmp_path / "ckpt.pt", frame=1234)
@@ -131,7 +131,7 @@ def test_checkpoint_round_trip_weights_only(tmp_path):
 
 def test_hidden_sizes_configurable():
     for hidden in ((128, 128), (1024, 1024)):
-        agent = DQNAgent(DQNConfig(hidden=hidden))
+        agent = DQNAgent(DQNConfig(hidden=hidden, history=1))
         assert agent.online.net[0].out_features == hidden[0]
         assert agent.q_values(np.zeros(4, dtype=np.float32)).shape == (1, 4)
 
@@ -147,7 +147,7 @@ def test_play_loads_a_checkpoint_with_its_action_set(tmp_path):
     from rc_testbed.dqn.play import load_policy
 
     actions = ActionConfig(forward_throttle=0.5, steer=0.7, reverse_throttle=-0.3)
-    agent = DQNAgent(DQNConfig(hidden=(8,), actions=actions, task_kwargs={"n_obstacles": 1}))
+    agent = DQNAgent(DQNConfig(hidden=(8,), history=1, actions=actions, task_kwargs={"n_obstacles": 1}))
     policy = load_policy(str(agent.save(tmp_path / "a.pt", frame=0)))
     states = np.random.default_rng(1).random((6, 4), dtype=np.float32)
     assert [policy(s) for s in states] == [agent.greedy(s) for s in states]

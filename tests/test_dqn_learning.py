@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rc_testbed.dqn import DQNAgent, DQNConfig, RandomPolicy, score_policies, train
+from rc_testbed.dqn.agent import GreedyPolicy
 
 # Walls only: the part of the problem a few thousand frames can learn.
 TASK = {"n_obstacles": 0, "other_car": False}
@@ -50,9 +51,8 @@ def test_short_training_beats_random(tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["hidden"] == [64, 64]
     assert summary["frames"] == 4000
     agent = DQNAgent.load(tmp_path / "final.pt")
-    scores = score_policies(
-        {"dqn": agent.greedy, "random": RandomPolicy()}, range(500, 508), task_kwargs=TASK, time_limit_s=10.0
-    )
+    policies = {"dqn": GreedyPolicy(agent), "random": RandomPolicy()}  # GreedyPolicy: with its state history
+    scores = score_policies(policies, range(500, 508), task_kwargs=TASK, time_limit_s=10.0)
     dqn, rnd = scores["dqn"].distances, scores["random"].distances
     # Random jitters into a wall after ~5 m; a learnt policy drives on (a wide margin, so not flaky).
     assert np.median(dqn) > 1.5 * np.median(rnd), (dqn, rnd)

@@ -1,4 +1,4 @@
-"""Speed of the DQN pieces: arena frames/s (one copy vs a batch of 4), gradient updates/s, and
+"""Speed of the DQN pieces: arena frames/s (one copy vs the default batch), gradient updates/s, and
 the projected wall time of the default 100,000-frame training run.
 
 The single-copy rate is the baseline for the batched one, measured in the same run.
@@ -34,21 +34,23 @@ def _updates_per_s(updates: int) -> float:
     import torch
 
     from rc_testbed.dqn.agent import DQNAgent, DQNConfig
-    from rc_testbed.dqn.env import STATE_DIM
+    from rc_testbed.dqn.env import state_dim
     from rc_testbed.dqn.replay import ReplayBuffer
 
     torch.set_num_threads(1)  # as train() does
     config = DQNConfig()
     agent = DQNAgent(config)
     rng = np.random.default_rng(0)
-    buffer = ReplayBuffer(10_000, STATE_DIM)
+    dim = state_dim(config.history)
+    buffer = ReplayBuffer(10_000, dim)
     n = 5_000
     buffer.add(
-        rng.random((n, STATE_DIM), dtype=np.float32),
+        rng.random((n, dim), dtype=np.float32),
         rng.integers(0, 4, n),
         rng.random(n, dtype=np.float32),
-        rng.random((n, STATE_DIM), dtype=np.float32),
+        rng.random((n, dim), dtype=np.float32),
         np.zeros(n, dtype=np.float32),
+        np.full(n, config.n_step, dtype=np.float32),
     )
     start = time.perf_counter()
     for _ in range(updates):
@@ -57,12 +59,16 @@ def _updates_per_s(updates: int) -> float:
 
 
 def run(quick: bool = False) -> list[Figure]:
+    from rc_testbed.dqn.agent import DQNConfig
+
+    config = DQNConfig()
     frames = 400 if quick else 2000
     single = _frames_per_s(1, frames)
-    batched = _frames_per_s(4, frames)
+    batched = _frames_per_s(config.n_envs, frames)
     updates = _updates_per_s(200 if quick else 1000)
-    # Default run: 100k frames, one update per frame after 1,000 observed frames, plus evaluations.
-    projected_min = (100_000 / batched + 99_000 / updates) / 60
+    # Default run: 100k frames, an update per frames_per_update frames after the observed ones, no evaluations.
+    n_updates = (config.frames - config.observe_frames) / config.frames_per_update
+    projected_min = (config.frames / batched + n_updates / updates) / 60
     return [
         Figure(
             "dqn.arena_frames_per_s",
@@ -70,7 +76,17 @@ def run(quick: bool = False) -> list[Figure]:
             "frames/s",
             f"one copy, no rendering; RTF {single * CONTROL_TIMESTEP_S:.0f}x",
         ),
-        Figure("dqn.arena_frames_per_s_4_envs", batched, "frames/s", f"VecArena(4); {batched / single:.2f}x one copy"),
-        Figure("dqn.updates_per_s", updates, "updates/s", "256x256 MLP, batch 64, one thread"),
+        Figure(
+            "dqn.arena_frames_per_s_batch",
+            batched,
+            "frames/s",
+            f"VecArena({config.n_envs}); {batched / single:.2f}x one copy",
+        ),
+        Figure(
+            "dqn.updates_per_s",
+            updates,
+            "updates/s",
+            f"{'x'.join(map(str, config.hidden))} MLP, batch {config.batch_size}, {config.n_step}-step, one thread",
+        ),
         Figure("dqn.projected_100k_frames_min", projected_min, "min", "env + updates, no evaluation"),
     ]

@@ -8,7 +8,9 @@ from rc_testbed.cli import validate
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("dqn", help="DQN obstacle avoidance with three distance sensors (train, play, compare)")
+    p = subparsers.add_parser(
+        "dqn", help="DQN obstacle avoidance with three distance sensors (train, play, compare, sweep)"
+    )
     sub = p.add_subparsers(dest="dqn_command", metavar="ACTION")
 
     t = sub.add_parser("train", help="train a DQN agent; writes CSV logs, plots, config.json and checkpoints")
@@ -16,7 +18,7 @@ def register(subparsers) -> None:
     t.add_argument("--frames", type=int, default=100_000, help="training frames (40 ms control steps)")
     t.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="hidden layer sizes")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--envs", type=int, default=4, help="arena copies stepped together")
+    t.add_argument("--envs", type=int, default=8, help="arena copies stepped together")
     t.add_argument("--noise", type=float, default=0.0, help="rangefinder noise std (m)")
     t.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=JSON", help="other DQNConfig fields, e.g. lr=1e-3 tau=0.005"
@@ -34,13 +36,40 @@ def register(subparsers) -> None:
     pl.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode")
     pl.set_defaults(func=_play)
 
-    c = sub.add_parser("compare", help="median distance before a crash: DQN vs random vs rule, same seeds")
-    c.add_argument("--policy", help="checkpoint (.pt); omit to compare the baselines only")
+    c = sub.add_parser("compare", help="distance before a crash: DQN vs random vs rule, same seeds, IQM with CIs")
+    c.add_argument(
+        "--policy",
+        nargs="+",
+        help="checkpoint(s) (.pt), one per training seed (scored together); omit to compare the baselines only",
+    )
     c.add_argument("--episodes", type=int, default=20)
     c.add_argument("--seed", type=int, default=20_000, help="first episode seed")
     c.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode (distance is censored there)")
-    c.add_argument("--json", help="also write the scores here")
+    c.add_argument("--json", help="also write the scores (IQMs, CIs, per-episode records) here")
+    c.add_argument("--markdown", help="also write the results table (markdown) here")
     c.set_defaults(func=_compare)
+
+    w = sub.add_parser(
+        "sweep", help="train one run per seed, score each with the baselines on held-out episodes (IQM, CIs)"
+    )
+    w.add_argument("--out", required=True, help="sweep directory (resumable: finished seeds are skipped)")
+    w.add_argument("--seeds", type=int, default=5, help="training seeds")
+    w.add_argument("--first-seed", type=int, default=0)
+    w.add_argument("--workers", type=int, default=2, help="training processes at a time")
+    w.add_argument("--frames", type=int, default=100_000, help="training frames per seed")
+    w.add_argument(
+        "--checkpoint",
+        choices=["final", "best"],
+        default="final",
+        help="score final.pt, or the best checkpoint on validation episodes (disjoint from the held-out ones)",
+    )
+    w.add_argument("--episodes", type=int, default=20, help="held-out episodes")
+    w.add_argument("--seed", type=int, default=20_000, help="first held-out episode seed")
+    w.add_argument("--validation-episodes", type=int, default=10)
+    w.add_argument("--validation-seed", type=int, default=30_000, help="first validation episode seed")
+    w.add_argument("--time-limit", type=float, default=30.0, help="seconds per scored episode")
+    w.add_argument("--set", nargs="*", default=[], metavar="KEY=JSON", help="DQNConfig fields for every seed")
+    w.set_defaults(func=_sweep)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -65,7 +94,7 @@ def _train(args) -> int:
 
     from rc_testbed.dqn import DQNConfig, train
 
-    fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs", "task_kwargs": "--noise"}
+    fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs"}
     fields = {f.name for f in dataclasses.fields(DQNConfig)}
     for key in extra:
         if key in fixed:
@@ -74,7 +103,13 @@ def _train(args) -> int:
             raise ArgumentError(
                 f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields - set(fixed))}"
             )
-    task_kwargs = {"rangefinder_noise_m": args.noise} if args.noise else {}
+    if not isinstance(extra.get("task_kwargs", {}), dict):
+        raise ArgumentError("--set task_kwargs=...: give a JSON object, e.g. task_kwargs='{\"survival_bonus\": 0}'")
+    # --set task_kwargs and --noise add to the default task keywords (no survival bonus), e.g.
+    # task_kwargs='{"end_on_crash": false}' for the recovery-by-reversing variant.
+    task_kwargs = {**DQNConfig().task_kwargs, **extra.pop("task_kwargs", {})}
+    if args.noise:
+        task_kwargs["rangefinder_noise_m"] = args.noise
     try:
         config = DQNConfig(
             frames=args.frames,
@@ -120,36 +155,85 @@ def _play(args) -> int:
 
 def _compare(args) -> int:
     _check_episodes(args)
-    if args.policy:
-        _check_policy(args.policy, baselines=False)
-    if args.json:
-        validate.output_file("--json", args.json)
-    from rc_testbed.dqn.baselines import RandomPolicy, format_scores, rule_action, score_policies
+    for spec in args.policy or []:
+        _check_policy(spec, baselines=False)
+    for flag, path in (("--json", args.json), ("--markdown", args.markdown)):
+        if path:
+            validate.output_file(flag, path)
+    from rc_testbed.dqn.baselines import RandomPolicy, rule_action
     from rc_testbed.dqn.play import load_policy
+    from rc_testbed.dqn.report import build_results, markdown_table, score_runs
 
-    policies = {}
+    runs: dict = {}
     if args.policy:
-        policies["dqn"] = load_policy(args.policy)
-    policies["random"] = RandomPolicy()
-    policies["rule"] = rule_action
+        runs["dqn"] = [load_policy(spec) for spec in args.policy]
+    runs["random"] = [RandomPolicy()]
+    runs["rule"] = [rule_action]
     seeds = range(args.seed, args.seed + args.episodes)
-    scores = score_policies(policies, seeds, time_limit_s=args.time_limit)
-    print(f"arena/obstacle_avoid, seeds {args.seed}..{args.seed + args.episodes - 1}, {args.time_limit:g} s limit")
-    print(format_scores(scores))
+    rows = score_runs(runs, seeds, time_limit_s=args.time_limit)
+    labels = {"dqn": list(args.policy or []), "random": ["random"], "rule": ["rule"]}
+    results = build_results(rows, labels)
+    results["settings"] = {"heldout_seeds": [seeds.start, seeds.stop - 1], "time_limit_s": args.time_limit}
+    header = f"arena/obstacle_avoid, seeds {args.seed}..{args.seed + args.episodes - 1}, {args.time_limit:g} s limit"
+    table = markdown_table(results, header)
+    print(table)
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump(
-                {
-                    name: {
-                        "median_m": s.median_m,
-                        "crash_fraction": s.crash_fraction,
-                        "distances_m": s.distances.tolist(),
-                    }
-                    for name, s in scores.items()
-                },
-                handle,
-                indent=2,
+            json.dump(results, handle, indent=2)
+    if args.markdown:
+        with open(args.markdown, "w") as handle:
+            handle.write(table)
+    return 0
+
+
+def _sweep(args) -> int:
+    from rc_testbed.errors import ArgumentError
+
+    validate.int_range("--seeds", args.seeds, 1, 1000)
+    validate.seed("--first-seed", args.first_seed, validate.SEED_MAX - args.seeds + 1)
+    validate.int_range("--workers", args.workers, 1, 64)
+    validate.int_range("--frames", args.frames, 1)
+    _check_episodes(args)
+    validate.int_range("--validation-episodes", args.validation_episodes, 1, 100_000)
+    validate.seed("--validation-seed", args.validation_seed, validate.SEED_MAX - args.validation_episodes + 1)
+    out = validate.output_dir("--out", args.out)
+    extra = _parse_set(args.set)
+    import dataclasses
+
+    from rc_testbed.dqn import DQNConfig
+    from rc_testbed.dqn.sweep import SweepConfig, SweepMismatch, run_sweep
+
+    fields = {f.name for f in dataclasses.fields(DQNConfig)}
+    for key in extra:
+        if key in ("frames", "seed"):
+            raise ArgumentError(f"--set {key}=...: set it with {'--frames' if key == 'frames' else '--first-seed'}")
+        if key not in fields:
+            raise ArgumentError(f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields)}")
+    if "task_kwargs" in extra:  # added to the default task keywords, as in `dqn train`
+        if not isinstance(extra["task_kwargs"], dict):
+            raise ArgumentError(
+                "--set task_kwargs=...: give a JSON object, e.g. task_kwargs='{\"end_on_crash\": false}'"
             )
+        extra["task_kwargs"] = {**DQNConfig().task_kwargs, **extra["task_kwargs"]}
+    try:
+        sweep = SweepConfig(
+            seeds=args.seeds,
+            first_seed=args.first_seed,
+            workers=args.workers,
+            checkpoint=args.checkpoint,
+            episodes=args.episodes,
+            episode_seed=args.seed,
+            validation_episodes=args.validation_episodes,
+            validation_seed=args.validation_seed,
+            time_limit_s=args.time_limit,
+            dqn=DQNConfig(frames=args.frames, **extra),
+        )
+    except (TypeError, ValueError) as err:
+        raise ArgumentError(f"dqn sweep: {err}") from None
+    try:
+        run_sweep(sweep, out)
+    except SweepMismatch as err:
+        raise ArgumentError(f"--out {err}") from None
     return 0
 
 

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from rc_testbed.atomic import save_torch_atomic
 from rc_testbed.config import from_dict
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
-from rc_testbed.dqn.env import STATE_DIM
+from rc_testbed.dqn.env import state_dim
 from rc_testbed.dqn.network import QNetwork
 from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
 from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
@@ -32,22 +32,25 @@ class DQNConfig:
 
     frames: int = 100_000  # environment frames (control steps, 40 ms each) to train for
     observe_frames: int = 1_000  # frames of pure exploration before the first update (the report's 1000)
-    n_envs: int = 4  # arena copies stepped together
+    n_envs: int = 8  # arena copies stepped together (more decorrelated data per network forward pass)
     hidden: tuple[int, ...] = (256, 256)  # the report compared 128x128 .. 1024x1024; 256x256 looked best
     dropout: float = 0.0  # the report used 0.2 on the second layer
     lr: float = 5e-4  # Adam
-    batch_size: int = 64
-    gamma: float = 0.97  # discount per 40 ms step: a ~1.3 s horizon, several times the time to a wall
-    buffer_capacity: int = 50_000  # transitions
-    frames_per_update: int = 1  # one gradient step per this many frames
+    batch_size: int = 128
+    gamma: float = 0.99  # discount per 40 ms step: a ~4 s horizon (about 9 m driven), past the sensors' 5 m
+    n_step: int = 3  # n-step returns: r_t + ... + gamma^(n-1) r_t+n-1 + gamma^n Q(s_t+n)
+    history: int = 3  # frames in the state: 1 = the current readings, k adds k - 1 rates (env.with_rates)
+    lr_end: float | None = 5e-5  # linear decay of the learning rate to this by the last frame (None: constant)
+    buffer_capacity: int = 100_000  # transitions (a whole default run)
+    frames_per_update: int = 2  # one gradient step per this many frames (x batch_size: 64 samples per frame)
     target_update_every: int = 1_000  # updates between hard target copies (used when tau is None)
-    tau: float | None = None  # Polyak rate per update instead of hard copies (e.g. 0.005)
+    tau: float | None = 0.005  # Polyak rate per update (None: hard copies every target_update_every)
     double_dqn: bool = True  # the online net picks the next action, the target net values it
     huber_delta: float = 1.0
     grad_clip: float = 10.0
     epsilon_start: float = 1.0
-    epsilon_end: float = 0.05
-    epsilon_decay_frames: int = 50_000  # linear decay after the observation phase
+    epsilon_end: float = 0.02
+    epsilon_decay_frames: int = 40_000  # linear decay after the observation phase
     checkpoint_every: int = 25_000  # frames (the report's 25,000)
     eval_every: int = 10_000  # frames between greedy evaluations
     eval_episodes: int = 5
@@ -55,7 +58,9 @@ class DQNConfig:
     eval_time_limit_s: float = 20.0
     loss_window: int = 250  # updates averaged per loss-log row
     seed: int = 0
-    task_kwargs: dict = field(default_factory=dict)  # arena/obstacle_avoid keywords (e.g. rangefinder_noise_m)
+    # arena/obstacle_avoid keywords. No survival bonus: the reward is the forward distance (and the crash
+    # penalty), as the score is; with the bonus, stopping until "immobilized" paid better than driving.
+    task_kwargs: dict = field(default_factory=lambda: {"survival_bonus": 0.0})
     actions: ActionConfig = field(default_factory=ActionConfig)
 
     def __post_init__(self):
@@ -70,6 +75,10 @@ class DQNConfig:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
         if self.frames < 1 or self.observe_frames < 0:
             raise ValueError("frames must be >= 1 and observe_frames >= 0")
+        if self.n_step < 1 or self.history < 1:
+            raise ValueError(f"n_step and history must be >= 1, got {self.n_step} and {self.history}")
+        if self.lr_end is not None and not 0 < self.lr_end <= self.lr:
+            raise ValueError(f"lr_end must be in (0, lr], got {self.lr_end}")
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -80,7 +89,22 @@ class DQNConfig:
     def from_dict(cls, data: dict) -> DQNConfig:
         # Lenient on purpose: agents saved by older versions may carry settings since retired.
         known = {f.name for f in dataclasses.fields(cls)}
+        # Settings added later default to what older runs did, whatever today's defaults are.
+        data = {**LEGACY_DEFAULTS, **data}
         return from_dict(cls, {k: v for k, v in data.items() if k in known})
+
+
+# What a run saved before these fields existed did: 1-step returns, the current readings only.
+LEGACY_DEFAULTS = {"n_step": 1, "history": 1, "lr_end": None}
+
+
+def lr_at(frame: int, config: DQNConfig) -> float:
+    """Learning rate at `frame`: constant, or linear from lr (first update) to lr_end (last frame)."""
+    if config.lr_end is None:
+        return config.lr
+    span = max(1, config.frames - config.observe_frames)
+    fraction = min(1.0, max(0.0, (frame - config.observe_frames) / span))
+    return config.lr + fraction * (config.lr_end - config.lr)
 
 
 def epsilon_at(frame: int, config: DQNConfig) -> float:
@@ -91,14 +115,15 @@ def epsilon_at(frame: int, config: DQNConfig) -> float:
     return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
 
 
-def td_targets(rewards, terminals, next_q_target, gamma: float, next_q_online=None) -> torch.Tensor:
-    """r + gamma (1 - terminal) Q'(s', a*): a* = argmax of the online net (double DQN) or of Q'.
+def td_targets(rewards, terminals, next_q_target, gamma: float, next_q_online=None, steps=None) -> torch.Tensor:
+    """r + gamma^steps (1 - terminal) Q'(s', a*): a* = argmax of the online net (double DQN) or of Q'.
 
-    rewards, terminals (B,); next_q_* (B, n_actions).
+    rewards, terminals, steps (B,) (steps: frames from s to s', 1 when None); next_q_* (B, n_actions).
     """
     chooser = next_q_online if next_q_online is not None else next_q_target
     best = chooser.argmax(dim=1, keepdim=True)  # (B, 1)
-    return rewards + gamma * (1.0 - terminals) * next_q_target.gather(1, best).squeeze(1)
+    discount = gamma if steps is None else gamma**steps
+    return rewards + discount * (1.0 - terminals) * next_q_target.gather(1, best).squeeze(1)
 
 
 def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
@@ -108,14 +133,30 @@ def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) ->
             t.mul_(1.0 - tau).add_(o, alpha=tau)
 
 
+class GreedyPolicy:
+    """A trained agent's greedy policy, with the action set and state history it was trained with.
+
+    `run_episode` reads `actions` and `history` from it; the agent itself stays stateless.
+    """
+
+    def __init__(self, agent: DQNAgent):
+        self.agent = agent
+        self.actions = agent.config.actions
+        self.history = agent.config.history
+        self.task_kwargs = dict(agent.config.task_kwargs)
+
+    def __call__(self, state) -> int:
+        return self.agent.greedy(state)
+
+
 class DQNAgent:
     """Online and target Q-networks with their optimiser; stateless apart from the update count."""
 
     def __init__(self, config: DQNConfig):
         self.config = config
         torch.manual_seed(config.seed)
-        self.online = QNetwork(STATE_DIM, N_ACTIONS, config.hidden, config.dropout)
-        self.target = QNetwork(STATE_DIM, N_ACTIONS, config.hidden, config.dropout)
+        self.online = QNetwork(state_dim(config.history), N_ACTIONS, config.hidden, config.dropout)
+        self.target = QNetwork(state_dim(config.history), N_ACTIONS, config.hidden, config.dropout)
         self.target.load_state_dict(self.online.state_dict())
         self.target.eval()
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
@@ -132,7 +173,7 @@ class DQNAgent:
         return q  # (n, n_actions)
 
     def act(self, states: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
-        """Epsilon-greedy action indices for a batch of states (n, 4)."""
+        """Epsilon-greedy action indices for a batch of states (n, state_dim)."""
         greedy = self.q_values(states).argmax(axis=1)
         explore = rng.random(len(greedy)) < epsilon
         return np.where(explore, rng.integers(0, N_ACTIONS, len(greedy)), greedy)
@@ -148,10 +189,11 @@ class DQNAgent:
         r = torch.as_tensor(batch["rewards"])
         s2 = torch.as_tensor(batch["next_states"])
         done = torch.as_tensor(batch["terminals"])
+        steps = torch.as_tensor(batch["steps"]) if "steps" in batch else None
         q = self.online(s).gather(1, a[:, None]).squeeze(1)  # (B,)
         with torch.no_grad():
             next_online = self.online(s2) if c.double_dqn else None
-            target = td_targets(r, done, self.target(s2), c.gamma, next_online)
+            target = td_targets(r, done, self.target(s2), c.gamma, next_online, steps)
         loss = F.huber_loss(q, target, delta=c.huber_delta)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -160,6 +202,10 @@ class DQNAgent:
         self.updates += 1
         self.sync_target()
         return float(loss.detach())
+
+    def set_lr(self, lr: float) -> None:
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
 
     def sync_target(self) -> None:
         """Polyak every update, or a hard copy every `target_update_every` updates."""

@@ -9,6 +9,10 @@ control step) dominates and is the same per frame in a loop or a batch.
 
 The compact state (`state_vector`) is what the report's car saw: its three
 distance readings, normalised to [0, 1] by the sensor range, plus its speed.
+Obstacles move, so one reading cannot tell an obstacle closing in from one
+drifting away: with `history` k > 1 the agent's state adds the k - 1 most recent
+rates of change of the three readings (`with_rates`), newest first, so the first
+four entries stay the current state (the hand rule reads those).
 """
 
 from __future__ import annotations
@@ -19,9 +23,11 @@ import numpy as np
 
 from rc_testbed import suite
 from rc_testbed.dqn.actions import ActionConfig, action_to_command
+from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 STATE_DIM = 4
 SPEED_SCALE_MPS = 3.0  # speeds are divided by this (the forward action drives ~2.3 m/s)
+RATE_CLIP = 2.0  # rates of change beyond +-2 x 3 m/s (a ray jumping onto or off an obstacle) are clipped
 DOMAIN, TASK = "arena", "obstacle_avoid"
 
 
@@ -29,6 +35,46 @@ def state_vector(observation, max_range_m: float) -> np.ndarray:
     """[left, centre, right] / max range and speed / 3 m/s, as float32 (4,)."""
     r = np.asarray(observation["rangefinder"], dtype=np.float64) / max_range_m
     return np.concatenate([r, [observation["speed"][0] / SPEED_SCALE_MPS]]).astype(np.float32)
+
+
+def state_dim(history: int = 1) -> int:
+    """Length of the agent's state for `history` frames: 4, plus 3 rates per extra frame."""
+    return STATE_DIM + 3 * (history - 1)
+
+
+def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
+    """(n, k, 4) recent state vectors, newest first -> (n, state_dim(k)): the newest plus reading rates.
+
+    Rate j is (reading_j - reading_j+1) per control step, in units of SPEED_SCALE_MPS
+    (a wall approached head-on at 3 m/s reads -1), clipped to +-RATE_CLIP.
+    """
+    n, k, _ = frames.shape
+    scale = max_range_m / (CONTROL_TIMESTEP_S * SPEED_SCALE_MPS)
+    rates = (frames[:, :-1, :3] - frames[:, 1:, :3]) * scale  # (n, k - 1, 3)
+    rates = np.clip(rates, -RATE_CLIP, RATE_CLIP).reshape(n, 3 * (k - 1))
+    return np.concatenate([frames[:, 0, :], rates], axis=1).astype(np.float32)
+
+
+class StateHistory:
+    """The last k state vectors of n episodes; a reset fills all k with the first state (rates 0)."""
+
+    def __init__(self, n: int, history: int, max_range_m: float):
+        if history < 1:
+            raise ValueError(f"history must be >= 1, got {history}")
+        self.frames = np.zeros((n, history, STATE_DIM), dtype=np.float32)
+        self.max_range_m = max_range_m
+
+    def reset(self, i: int, state: np.ndarray) -> np.ndarray:
+        self.frames[i] = state
+        return self.vector(i)
+
+    def push(self, i: int, state: np.ndarray) -> np.ndarray:
+        self.frames[i, 1:] = self.frames[i, :-1].copy()
+        self.frames[i, 0] = state
+        return self.vector(i)
+
+    def vector(self, i: int) -> np.ndarray:
+        return with_rates(self.frames[i : i + 1], self.max_range_m)[0]
 
 
 @dataclass
@@ -50,7 +96,14 @@ def make_env(random, task_kwargs: dict | None = None):
 class VecArena:
     """n copies of the arena task stepped with discrete actions; finished copies auto-reset."""
 
-    def __init__(self, n_envs: int, seed: int, task_kwargs: dict | None = None, actions: ActionConfig = ActionConfig()):
+    def __init__(
+        self,
+        n_envs: int,
+        seed: int,
+        task_kwargs: dict | None = None,
+        actions: ActionConfig = ActionConfig(),
+        history: int = 1,
+    ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         # Copy i's episode sequence is seeded by (seed, i): reproducible, distinct per copy.
@@ -59,6 +112,9 @@ class VecArena:
         ]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
+        self.history = StateHistory(n_envs, history, self.max_range_m)
+        self.state_dim = state_dim(history)
+        self.ended = np.zeros(n_envs, dtype=bool)  # which copies' episodes ended in the last step
         self._returns = np.zeros(n_envs)
         self._steps = np.zeros(n_envs, dtype=int)
 
@@ -69,29 +125,36 @@ class VecArena:
     def reset(self) -> np.ndarray:
         self._returns[:] = 0
         self._steps[:] = 0
-        return np.stack([state_vector(env.reset().observation, self.max_range_m) for env in self.envs])
+        return np.stack(
+            [
+                self.history.reset(i, state_vector(env.reset().observation, self.max_range_m))
+                for i, env in enumerate(self.envs)
+            ]
+        )
 
     def step(self, actions):
         """Step every copy. Returns (states, next_states, rewards, terminals, finished).
 
-        next_states (n, 4): the state each action led to (the last one of a finished
-        episode); states (n, 4): where each copy is now (a new episode's first state
+        next_states (n, state_dim): the state each action led to (the last one of a finished
+        episode); states (n, state_dim): where each copy is now (a new episode's first state
         after a reset). terminals (n,): 1 for crash/immobilized, 0 otherwise (a time
         limit is not terminal). finished: EpisodeResults of the episodes that ended.
         """
         n = self.n_envs
-        states = np.zeros((n, STATE_DIM), dtype=np.float32)
-        next_states = np.zeros((n, STATE_DIM), dtype=np.float32)
+        states = np.zeros((n, self.state_dim), dtype=np.float32)
+        next_states = np.zeros((n, self.state_dim), dtype=np.float32)
         rewards = np.zeros(n, dtype=np.float32)
         terminals = np.zeros(n, dtype=np.float32)
         finished: list[EpisodeResult] = []
+        self.ended[:] = False
         for i, (env, action) in enumerate(zip(self.envs, actions)):
             ts = env.step(action_to_command(action, self.actions))
-            next_states[i] = state_vector(ts.observation, self.max_range_m)
+            next_states[i] = self.history.push(i, state_vector(ts.observation, self.max_range_m))
             rewards[i] = ts.reward
             self._returns[i] += ts.reward
             self._steps[i] += 1
             if ts.last():
+                self.ended[i] = True
                 terminals[i] = float(ts.discount == 0.0)
                 task = env.task
                 finished.append(
@@ -100,7 +163,7 @@ class VecArena:
                     )
                 )
                 self._returns[i], self._steps[i] = 0.0, 0
-                states[i] = state_vector(env.reset().observation, self.max_range_m)
+                states[i] = self.history.reset(i, state_vector(env.reset().observation, self.max_range_m))
             else:
                 states[i] = next_states[i]
         return states, next_states, rewards, terminals, finished
@@ -114,7 +177,8 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
     """One episode of `policy(state) -> action index` from episode seed `seed` (same seed, same world).
 
     A policy with `reseed(seed)` (the random baseline) is reseeded first; a policy with
-    `actions` (a trained agent) drives with the action set it learnt, not `actions`;
+    `actions` (a trained agent) drives with the action set it learnt, not `actions`, and
+    one with `history` sees that many frames (`with_rates`);
     `on_step(env)`, if given, is called before every step (play uses it to record video frames).
     """
     actions = getattr(policy, "actions", actions)
@@ -122,12 +186,15 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
         policy.reseed(int(seed))
     env.task.random.seed(seed)
     max_range = env.task.config.rangefinder_max_m
+    history = StateHistory(1, getattr(policy, "history", 1), max_range)
     ts = env.reset()
+    state = history.reset(0, state_vector(ts.observation, max_range))
     total, steps = 0.0, 0
     while True:
         if on_step is not None:
             on_step(env)
-        ts = env.step(action_to_command(policy(state_vector(ts.observation, max_range)), actions))
+        ts = env.step(action_to_command(policy(state), actions))
+        state = history.push(0, state_vector(ts.observation, max_range))
         total += ts.reward
         steps += 1
         if ts.last():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from rc_testbed.dqn.agent import DQNAgent
+from rc_testbed.dqn.agent import DQNAgent, GreedyPolicy
 from rc_testbed.dqn.baselines import RandomPolicy, rule_action
 from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
 from rc_testbed.suite.arena import OVERHEAD_CAMERA
@@ -22,16 +22,7 @@ def load_policy(spec: str):
     return AgentPolicy(DQNAgent.load(spec))
 
 
-class AgentPolicy:
-    """A trained agent's greedy policy, with the action set and task options it was trained with."""
-
-    def __init__(self, agent):
-        self.agent = agent
-        self.actions = agent.config.actions
-        self.task_kwargs = dict(agent.config.task_kwargs)
-
-    def __call__(self, state) -> int:
-        return self.agent.greedy(state)
+AgentPolicy = GreedyPolicy  # the name this module used before agent.py owned it
 
 
 def play(

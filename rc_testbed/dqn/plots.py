@@ -65,3 +65,27 @@ def plot_run(run_dir) -> list[Path]:
         plt.close(fig)
         written.append(run / target)
     return written
+
+
+def plot_curve(curve: dict, path) -> Path:
+    """The sweep's evaluation curve: IQM of greedy distance across seeds with its 95 % CI band."""
+    import matplotlib  # noqa: PLC0415 - matplotlib only for the plots
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib only for the plots
+
+    points = curve["points"]
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    if points:
+        x = [p["frame"] for p in points]
+        ax.plot(x, [p["iqm_m"] for p in points], marker="o", lw=1.2, label=f"IQM over {len(curve['runs'])} seeds")
+        ax.fill_between(x, [p["ci_m"][0] for p in points], [p["ci_m"][1] for p in points], alpha=0.25, label="95 % CI")
+        ax.legend()
+    ax.set_title("Evaluation across seeds: greedy distance")
+    ax.set_xlabel("frame")
+    ax.set_ylabel("distance (m)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)

@@ -5,6 +5,8 @@ Outputs in `out_dir`:
   loss.csv             frame, updates, epsilon, mean Huber loss over the last `loss_window` updates
   episodes.csv         episode, frame, distance_m, steps, status, return (training episodes, exploring)
   eval.csv             frame, median/mean distance (m) and crash fraction of greedy episodes on fixed seeds
+  eval_episodes.csv    frame, episode seed, distance_m, time_s of every greedy evaluation episode
+                       (what the sweep's across-seed learning curve is made of)
   ckpt_<frame>.pt      every `checkpoint_every` frames, and final.pt (interrupted.pt after Ctrl-C)
   loss.png, distance.png, eval.png   (plots.py)
 
@@ -23,10 +25,11 @@ import numpy as np
 import torch
 
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
-from rc_testbed.dqn.agent import DQNAgent, DQNConfig, epsilon_at
+from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, epsilon_at, lr_at
 from rc_testbed.dqn.baselines import Score
-from rc_testbed.dqn.env import STATE_DIM, VecArena, make_env, run_episode
-from rc_testbed.dqn.replay import ReplayBuffer
+from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
+from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer
+from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 
 class _Csv:
@@ -48,12 +51,13 @@ class _Csv:
 def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
     """Greedy episodes on seeds eval_seed.. : median and mean distance (m), crash fraction."""
     own_env = env is None
+    policy = GreedyPolicy(agent)
     if own_env:
         env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
     try:
         score = Score(
             "greedy",
-            [run_episode(env, agent.greedy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)],
+            [run_episode(env, policy, config.eval_seed + k, config.actions) for k in range(config.eval_episodes)],
         )
     finally:
         if own_env:
@@ -62,6 +66,7 @@ def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
         "median_distance_m": score.median_m,
         "mean_distance_m": float(score.distances.mean()),
         "crash_fraction": score.crash_fraction,
+        "episodes": [(r.seed, r.distance_m, r.steps * CONTROL_TIMESTEP_S) for r in score.results],
     }
 
 
@@ -76,12 +81,14 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     write_json_atomic(out / "config.json", config.to_dict())
     rng = np.random.default_rng(config.seed)
     agent = DQNAgent(config)
-    envs = VecArena(config.n_envs, config.seed, config.task_kwargs, config.actions)
+    envs = VecArena(config.n_envs, config.seed, config.task_kwargs, config.actions, config.history)
+    windows = NStepWindows(config.n_envs, config.n_step, config.gamma)
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
-    buffer = ReplayBuffer(config.buffer_capacity, STATE_DIM)
+    buffer = ReplayBuffer(config.buffer_capacity, state_dim(config.history))
     loss_log = _Csv(out / "loss.csv", ["frame", "updates", "epsilon", "loss"])
     episode_log = _Csv(out / "episodes.csv", ["episode", "frame", "distance_m", "steps", "status", "return"])
     eval_log = _Csv(out / "eval.csv", ["frame", "median_distance_m", "mean_distance_m", "crash_fraction"])
+    eval_episode_log = _Csv(out / "eval_episodes.csv", ["frame", "seed", "distance_m", "time_s"])
 
     states = envs.reset()
     frame, episodes, update_debt = 0, 0, 0.0
@@ -98,7 +105,11 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
             t0 = time.perf_counter()
             new_states, next_states, rewards, terminals, finished = envs.step(actions)
             env_time += time.perf_counter() - t0
-            buffer.add(states, actions, rewards, next_states, terminals)
+            for i in range(envs.n_envs):
+                for transition in windows.add(
+                    i, states[i], actions[i], rewards[i], next_states[i], terminals[i], bool(envs.ended[i])
+                ):
+                    buffer.add(*transition)
             states = new_states
             frame += envs.n_envs
             for result in finished:
@@ -107,8 +118,9 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                 episode_log.row(
                     episodes, frame, f"{result.distance_m:.3f}", result.steps, result.status, f"{result.return_:.3f}"
                 )
-            if frame >= config.observe_frames:
+            if frame >= config.observe_frames and len(buffer):
                 update_debt += envs.n_envs / config.frames_per_update
+                agent.set_lr(lr_at(frame, config))
                 while update_debt >= 1:
                     update_debt -= 1
                     losses.append(agent.update(buffer.sample(config.batch_size, rng)))
@@ -124,6 +136,8 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                     f"{score['mean_distance_m']:.3f}",
                     f"{score['crash_fraction']:.3f}",
                 )
+                for episode_seed, distance_m, time_s in score["episodes"]:
+                    eval_episode_log.row(frame, episode_seed, f"{distance_m:.3f}", f"{time_s:.2f}")
                 rate = frame / (time.perf_counter() - start)
                 log(
                     f"frame {frame}  epsilon {epsilon:.3f}  episodes {episodes}  best {best:.1f} m  "
@@ -139,7 +153,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         log(f"interrupted at frame {frame}: saved {out / 'interrupted.pt'}")
     if not interrupted:
         agent.save(out / "final.pt", frame)
-    for handle in (loss_log, episode_log, eval_log):
+    for handle in (loss_log, episode_log, eval_log, eval_episode_log):
         handle.close()
     envs.close()
     eval_env.close()

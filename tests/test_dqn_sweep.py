@@ -1,0 +1,143 @@
+"""The multi-seed sweep on a tiny run: output files, resume without retraining, checkpoint choice, bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rc_testbed.cli import main
+from rc_testbed.dqn import DQNConfig
+from rc_testbed.dqn import sweep as sweep_module
+from rc_testbed.dqn.sweep import SweepConfig, SweepMismatch, run_sweep
+
+TASK = {"n_obstacles": 0, "other_car": False}
+
+
+def tiny_sweep(**overrides) -> SweepConfig:
+    dqn = DQNConfig(
+        frames=200,
+        observe_frames=50,
+        n_envs=2,
+        hidden=(8,),
+        eval_every=100,
+        eval_episodes=2,
+        eval_time_limit_s=1.0,
+        checkpoint_every=100,
+        loss_window=20,
+        task_kwargs=TASK,
+    )
+    settings = {
+        "seeds": 2,
+        "workers": 1,
+        "episodes": 3,
+        "validation_episodes": 2,
+        "time_limit_s": 1.0,
+        "bootstrap_reps": 50,
+        "dqn": dqn,
+    }
+    return SweepConfig(**{**settings, **overrides})
+
+
+def test_sweep_writes_every_seed_run_and_the_scored_results(tmp_path):
+    results = run_sweep(tiny_sweep(), tmp_path, log=lambda line: None)
+    for name in ("sweep.json", "results.json", "results.md", "curve.json", "curve.png"):
+        assert (tmp_path / name).exists(), name
+    for seed in (0, 1):
+        run = tmp_path / f"seed_{seed}"
+        for name in ("config.json", "summary.json", "final.pt", "eval_episodes.csv", "heldout.json"):
+            assert (run / name).exists(), (seed, name)
+        assert json.loads((run / "config.json").read_text())["seed"] == seed
+    assert set(results) >= {"dqn", "rule", "random", "dqn_vs_rule", "settings"}
+    assert results["dqn"]["distance_m"]["runs"] == 2 and results["dqn"]["distance_m"]["episodes"] == 3
+    assert results["rule"]["distance_m"]["runs"] == 1
+    assert results["settings"]["checkpoint"] == "final.pt"
+    assert results["settings"]["heldout_seeds"] == [20_000, 20_002]
+    curve = json.loads((tmp_path / "curve.json").read_text())
+    assert [p["frame"] for p in curve["points"]] == [100, 200]
+    assert "IQM distance" in (tmp_path / "results.md").read_text()
+
+
+def test_a_finished_seed_is_neither_trained_nor_scored_again(tmp_path, monkeypatch):
+    run_sweep(tiny_sweep(seeds=1), tmp_path, log=lambda line: None)
+    calls = []
+    monkeypatch.setattr(sweep_module, "train", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(sweep_module, "choose_checkpoint", lambda *a: pytest.fail("rescored a scored seed"))
+    first = json.loads((tmp_path / "results.json").read_text())
+    again = run_sweep(tiny_sweep(seeds=1), tmp_path, log=lambda line: None)
+    assert calls == []
+    assert again["dqn"]["episodes"] == first["dqn"]["episodes"]
+
+
+def test_an_unfinished_seed_is_trained_afresh(tmp_path):
+    run = tmp_path / "seed_0"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    (run / "loss.csv").write_text("half a run\n")
+    run_sweep(tiny_sweep(seeds=1), tmp_path, log=lambda line: None)
+    assert json.loads((run / "summary.json").read_text())["frames"] == 200
+    assert (run / "loss.csv").read_text().startswith("frame,")
+
+
+def test_best_checkpoint_is_chosen_on_validation_episodes_and_stated(tmp_path):
+    results = run_sweep(tiny_sweep(seeds=1, checkpoint="best"), tmp_path, log=lambda line: None)
+    record = json.loads((tmp_path / "seed_0" / "heldout.json").read_text())
+    means = record["chosen"]["validation_mean_m"]
+    assert set(means) == {"ckpt_000100.pt", "ckpt_000200.pt", "final.pt"}
+    assert record["checkpoint"] == max(means, key=lambda k: means[k])
+    assert "validation seeds 30000..30001" in results["settings"]["checkpoint"]
+
+
+def test_a_sweep_folder_of_other_settings_is_refused(tmp_path):
+    run_sweep(tiny_sweep(seeds=1), tmp_path, log=lambda line: None)
+    other = tiny_sweep(seeds=1, dqn=DQNConfig(**{**tiny_sweep().dqn.to_dict(), "lr": 1e-2}))
+    with pytest.raises(SweepMismatch, match="other training settings"):
+        run_sweep(other, tmp_path, log=lambda line: None)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"checkpoint": "last"}, "checkpoint must be one of"),
+        ({"seeds": 0}, ">= 1"),
+        ({"validation_seed": 20_001}, "overlap the held-out seeds"),
+    ],
+)
+def test_bad_sweep_settings_are_refused(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_sweep(**overrides)
+
+
+def _refused(capsys, argv, *needles):
+    assert main(argv) == 2, argv
+    err = capsys.readouterr().err
+    assert err.startswith("rc-testbed dqn: error:") and len(err.strip().splitlines()) == 1, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def test_sweep_command_refuses_bad_inputs_in_one_line(tmp_path, capsys):
+    out = str(tmp_path / "sweep")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--seeds", "0"], "--seeds")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--workers", "0"], "--workers")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--frames", "0"], "--frames")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--episodes", "0"], "--episodes")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--validation-seed", "20010"], "overlap")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--set", "frames=10"], "--frames")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--set", "bogus=1"], "no field 'bogus'")
+    _refused(capsys, ["dqn", "sweep", "--out", out, "--set", "task_kwargs=5"], "JSON object")
+    _refused(capsys, ["dqn", "train", "--out", out, "--set", "task_kwargs=[1]"], "JSON object")
+    (tmp_path / "file").write_text("x")
+    _refused(capsys, ["dqn", "sweep", "--out", str(tmp_path / "file")], "--out")
+
+
+def test_compare_takes_several_checkpoints_and_reports_iqm(tmp_path, capsys):
+    run_sweep(tiny_sweep(), tmp_path, log=lambda line: None)
+    policies = [str(tmp_path / f"seed_{k}" / "final.pt") for k in (0, 1)]
+    out_json, out_md = tmp_path / "c.json", tmp_path / "c.md"
+    argv = ["dqn", "compare", "--policy", *policies, "--episodes", "2", "--time-limit", "1"]
+    assert main([*argv, "--json", str(out_json), "--markdown", str(out_md)]) == 0
+    results = json.loads(out_json.read_text())
+    assert results["dqn"]["distance_m"]["runs"] == 2
+    assert results["dqn"]["runs"] == policies
+    assert "IQM distance" in out_md.read_text() and "IQM" in capsys.readouterr().out
