@@ -14,10 +14,6 @@ from pathlib import Path
 from rc_testbed.bench import Figure
 
 
-def _size(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
-
-
 def run(quick: bool = False) -> list[Figure]:
     try:
         import av  # noqa: F401
@@ -27,6 +23,7 @@ def run(quick: bool = False) -> list[Figure]:
     from rc_testbed.collect.episode import CollectConfig
     from rc_testbed.collect.runner import collect
     from rc_testbed.export.lerobot import export_lerobot
+    from rc_testbed.export.staging import folder_bytes
     from rc_testbed.export.tub import export_tub
 
     episodes = 2 if quick else 4
@@ -35,7 +32,7 @@ def run(quick: bool = False) -> list[Figure]:
     with tempfile.TemporaryDirectory(prefix="rc_testbed-bench-export-") as folder:
         root = Path(folder)
         collect(root / "ds", config, progress=False)
-        hdf5_bytes = _size(root / "ds" / "episodes")
+        hdf5_bytes = folder_bytes(root / "ds" / "episodes")
         # Each run returns how many frames it wrote.
         runs = {
             "lerobot_av1": lambda out: export_lerobot(root / "ds", out).frames,
@@ -47,7 +44,7 @@ def run(quick: bool = False) -> list[Figure]:
             start = time.perf_counter()
             frames = export(root / name)
             seconds = time.perf_counter() - start
-            size = _size(root / name)
+            size = folder_bytes(root / name)
             figures.append(Figure(f"export.{name}_frames_per_s", frames / seconds, "frames/s", f"{frames} frames"))
             figures.append(
                 Figure(

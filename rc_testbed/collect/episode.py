@@ -168,17 +168,26 @@ def driver_name(driver) -> str:
 
 
 def episode_attrs(
-    env, seed: int, item: dict, config: CollectConfig, kwargs: dict, spec: dict, *, drivers: list[str], **extra
+    env,
+    seed: int,
+    item: dict,
+    config: CollectConfig,
+    kwargs: dict,
+    spec: dict,
+    *,
+    drivers: list[str],
+    driver: str | None = None,
+    **extra,
 ) -> dict:
     """The attributes an episode file carries: how it was made, who drove and how it ended.
 
-    drivers: one name per recorded car (`driver_names`); `driver` is car 0's, the one
-    whose record button sets the gate (`human` for a person at the wheel).
+    drivers: one name per recorded car (`driver_names`); `driver`: who held the record
+    button, car 0's driver unless given (`human` for a person at the wheel, whichever car).
     """
     return {
         "seed": seed,
         "plan_item": item["name"],
-        "driver": drivers[0],
+        "driver": drivers[0] if driver is None else driver,
         "drivers": list(drivers),
         "config": {
             "collect": config.to_dict(),

@@ -69,7 +69,7 @@ from rc_testbed.export.lerobot_format import (
 )
 from rc_testbed.export.lerobot_reader import open_lerobot_dataset
 from rc_testbed.export.lerobot_stats import aggregate_stats, feature_stats, image_stats
-from rc_testbed.export.staging import staged_folder
+from rc_testbed.export.staging import folder_bytes, staged_folder
 
 log = logging.getLogger(__name__)
 
@@ -306,7 +306,7 @@ def export_lerobot(
         frames=done.frames,
         source_episodes=len(indices),
         skipped_streams=done.skipped,
-        bytes=sum(p.stat().st_size for p in out.rglob("*") if p.is_file()),
+        bytes=folder_bytes(out),
         seconds=time.perf_counter() - started,
         codec=f"{codec.name} {codec.pix_fmt}",
     )

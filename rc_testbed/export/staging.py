@@ -50,3 +50,8 @@ def staged_folder(out: Path, what: str) -> Iterator[Path]:
             raise DiskFull(out) from err
         raise
     fsync_dir(out.parent)
+
+
+def folder_bytes(path: Path) -> int:
+    """Bytes of every file under `path` (an export's size on disk)."""
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())

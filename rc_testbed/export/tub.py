@@ -44,7 +44,7 @@ from rc_testbed.data import read_episode, schema
 from rc_testbed.data.reader import dataset_contents
 from rc_testbed.data.writer import episode_path
 from rc_testbed.errors import ConfigError
-from rc_testbed.export.staging import staged_folder
+from rc_testbed.export.staging import folder_bytes, staged_folder
 
 log = logging.getLogger(__name__)
 
@@ -342,7 +342,7 @@ def export_tub(
         records=tuple(writers[c].records for c in cars),
         sessions=tuple(len(writers[c].session_ids) for c in cars),
         skipped_cars=tuple(c for c in range(num_cars) if c not in writers),
-        bytes=sum(p.stat().st_size for p in out.rglob("*") if p.is_file()),
+        bytes=folder_bytes(out),
         seconds=time.perf_counter() - started,
     )
     log.info("%s", report.summary())

@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from rc_testbed.drivers.base import clip_unit
+
 RECORD_MODES = ("hold", "toggle")
 # Edge-triggered requests a tick may carry.
 BUTTONS = ("record", "erase", "estop", "pause", "reset", "quit")
@@ -147,8 +149,8 @@ def advance(state: ControlState, inputs: Inputs, config: ControlConfig) -> Contr
         steering, throttle = 0.0, 0.0  # nothing carried over: the ramp starts again from neutral
     return replace(
         state,
-        steering=_unit(steering),
-        throttle=_unit(throttle),
+        steering=clip_unit(steering),
+        throttle=clip_unit(throttle),
         recording=recording,
         toggled_on=toggled_on,
         estopped=estopped,
@@ -157,7 +159,3 @@ def advance(state: ControlState, inputs: Inputs, config: ControlConfig) -> Contr
         reset=reset,
         quit="quit" in pressed,
     )
-
-
-def _unit(value: float) -> float:
-    return float(min(1.0, max(-1.0, value)))

@@ -12,6 +12,7 @@ never an episode already on disk.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ from rc_testbed.data.episodes import (
     source_of_index,
 )
 from rc_testbed.data.lock import DatasetLock
-from rc_testbed.data.writer import config_differences, read_meta, update_meta
+from rc_testbed.data.writer import read_meta, update_meta
 from rc_testbed.teleop.loop import InputSource, drive
 from rc_testbed.teleop.session import TeleopConfig, TeleopSession
 from rc_testbed.teleop.window import HELP_TEXT, GamepadMap, PygameInputs, TeleopWindow, import_pygame
@@ -67,10 +68,9 @@ def dataset_settings(root: Path, asked: dict[str, Any] | None = None) -> Collect
         stored = dict(meta["config"])
         stored.setdefault("interface", "ideal")  # datasets from before the vehicle interface
         config = from_dict(CollectConfig, stored, where=f"{root}/dataset.json config")
-        old = {k: getattr(config, k) for k in asked}
-        changed = config_differences(_json(old), _json(asked))
+        changed = [key for key in asked if _json(getattr(config, key)) != _json(asked[key])]
         if changed:
-            listing = "; ".join(f"{key}: {_lookup(old, key)!r} here, {_lookup(asked, key)!r} asked" for key in changed)
+            listing = "; ".join(f"{key}: {getattr(config, key)!r} here, {asked[key]!r} asked" for key in changed)
             raise DatasetError(
                 f"{root} records its episodes with other settings ({listing}): drop those options to drive "
                 "with the dataset's own, or drive into a new folder"
@@ -82,13 +82,8 @@ def dataset_settings(root: Path, asked: dict[str, Any] | None = None) -> Collect
     return config
 
 
-def _lookup(values: dict[str, Any], dotted: str) -> Any:
-    return values.get(dotted.split(".")[0])
-
-
 def _json(value: Any) -> Any:
-    import json  # noqa: PLC0415 - a round trip to compare as stored
-
+    """A value as dataset.json stores it (tuples become lists), to compare like with like."""
     return json.loads(json.dumps(value))
 
 

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from rc_testbed import suite
-from rc_testbed.collect.episode import CollectConfig, driver_name
+from rc_testbed.collect.episode import CollectConfig, driver_name, episode_attrs
 from rc_testbed.data.episodes import human_episode_seed
 from rc_testbed.drivers.lane_keeper import LaneKeeper
 from rc_testbed.drivers.overtake import OvertakeDriver
@@ -239,27 +239,21 @@ class TeleopSession:
         cars, state = self.recorder.columns()
         names = [HUMAN if c == self.human else driver_name(self.experts[c]) for c in range(self.n_recorded)]
         item = {"name": f"teleop_{self.config.task}", "kind": "teleop", "task": self.config.task}
-        attrs = {
-            "seed": self.seed,
-            "plan_item": item["name"],
-            # `driver` names who held the record button: the person, whichever car they drove.
-            "driver": HUMAN,
-            "drivers": names,
-            "config": {
-                "collect": self.collect.to_dict(),
-                "item": item,
-                "teleop": {**self.config.to_dict(), "k": k},
-                "task_kwargs": self.kwargs,
-                "scene": {"n_cars": self.env.physics.n_cars, "track": self.env.physics.track.to_dict()},
-            },
-            "fisheye": self.env.task.lens_intrinsics or {},
-            "interface": self.env.task.interface_profile.to_dict(),
-            "randomization": self.env.task.randomization_draws,
-            # The session's end: its time ran out, or the person quit; each earlier segment's end is listed.
-            "end_status": "time_up" if self.done else "quit",
-            "segment_end_statuses": self.statuses,
-            "overtakes": self.overtakes,
-        }
+        attrs = episode_attrs(
+            self.env,
+            self.seed,
+            item,
+            self.collect,
+            self.kwargs,
+            {},
+            drivers=names,
+            driver=HUMAN,
+            teleop={**self.config.to_dict(), "k": k},
+        )
+        # The session's end: its time ran out, or the person quit; each earlier segment's end is listed.
+        attrs.update(
+            end_status="time_up" if self.done else "quit", segment_end_statuses=self.statuses, overtakes=self.overtakes
+        )
         return cars, state, attrs
 
     def close(self) -> None:
