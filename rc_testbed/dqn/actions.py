@@ -55,3 +55,10 @@ def action_to_command(action: int, config: ActionConfig = ActionConfig()) -> np.
     if action == REVERSE:
         return np.array([0.0, config.reverse_throttle])
     raise ValueError(f"action must be in 0..{N_ACTIONS - 1} ({', '.join(ACTION_NAMES)}), got {action}")
+
+
+def mirror_actions(actions) -> np.ndarray:
+    """Action indices seen in a mirror: LEFT and RIGHT swapped, STRAIGHT and REVERSE kept."""
+    mirror = np.arange(N_ACTIONS)
+    mirror[LEFT], mirror[RIGHT] = RIGHT, LEFT
+    return mirror[np.asarray(actions, dtype=np.int64)]

@@ -46,6 +46,7 @@ class DQNConfig:
     target_update_every: int = 1_000  # updates between hard target copies (used when tau is None)
     tau: float | None = 0.005  # Polyak rate per update (None: hard copies every target_update_every)
     double_dqn: bool = True  # the online net picks the next action, the target net values it
+    mirror: bool = False  # mirror a random half of every batch (left <-> right; replay.mirror_half)
     huber_delta: float = 1.0
     grad_clip: float = 10.0
     epsilon_start: float = 1.0
@@ -95,7 +96,7 @@ class DQNConfig:
 
 
 # What a run saved before these fields existed did: 1-step returns, the current readings only.
-LEGACY_DEFAULTS = {"n_step": 1, "history": 1, "lr_end": None}
+LEGACY_DEFAULTS = {"n_step": 1, "history": 1, "lr_end": None, "mirror": False}
 
 
 def lr_at(frame: int, config: DQNConfig) -> float:

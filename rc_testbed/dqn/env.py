@@ -55,6 +55,20 @@ def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
     return np.concatenate([frames[:, 0, :], rates], axis=1).astype(np.float32)
 
 
+def mirror_states(states: np.ndarray) -> np.ndarray:
+    """(n, state_dim) states seen in a mirror: left and right readings (and their rates) swapped.
+
+    The arena, its obstacles and the wandering car are left-right symmetric in
+    distribution, so a mirrored transition (with LEFT and RIGHT swapped, see
+    actions.mirror_actions) is one the agent could have met: free extra data.
+    """
+    out = np.array(states, dtype=np.float32, copy=True)
+    left = [0] + list(range(STATE_DIM, out.shape[1], 3))  # left reading, then the left rates
+    right = [2] + list(range(STATE_DIM + 2, out.shape[1], 3))
+    out[:, left], out[:, right] = states[:, right], states[:, left]
+    return out
+
+
 class StateHistory:
     """The last k state vectors of n episodes; a reset fills all k with the first state (rates 0)."""
 

@@ -6,6 +6,9 @@ from collections import deque
 
 import numpy as np
 
+from rc_testbed.dqn.actions import mirror_actions
+from rc_testbed.dqn.env import mirror_states
+
 
 class ReplayBuffer:
     """Transitions (s, a, r, s', terminal); the oldest are overwritten once full.
@@ -98,3 +101,17 @@ class NStepWindows:
             out.append((s, a, discounted_sum([w[2] for w in window], self.gamma), next_state, 0.0, self.n))
             window.popleft()
         return out
+
+
+def mirror_half(batch: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The batch with a random half of its transitions mirrored left <-> right (states and actions).
+
+    Rewards, terminals and steps are unchanged by a mirror: the arena's reward (forward
+    distance, crash) does not depend on which side an obstacle was passed.
+    """
+    flip = rng.random(len(batch["actions"])) < 0.5
+    out = dict(batch)
+    for key in ("states", "next_states"):
+        out[key] = np.where(flip[:, None], mirror_states(batch[key]), batch[key])
+    out["actions"] = np.where(flip, mirror_actions(batch["actions"]), batch["actions"])
+    return out

@@ -28,7 +28,7 @@ from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, epsilon_at, lr_at
 from rc_testbed.dqn.baselines import Score
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
-from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer
+from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 
@@ -123,7 +123,8 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                 agent.set_lr(lr_at(frame, config))
                 while update_debt >= 1:
                     update_debt -= 1
-                    losses.append(agent.update(buffer.sample(config.batch_size, rng)))
+                    batch = buffer.sample(config.batch_size, rng)
+                    losses.append(agent.update(mirror_half(batch, rng) if config.mirror else batch))
                     if len(losses) == config.loss_window:
                         loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
                         losses.clear()
