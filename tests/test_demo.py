@@ -56,7 +56,7 @@ def test_shipped_policy_is_a_default_3d_cnn_made_by_this_projects_training():
     ckpt = load_checkpoint(SHIPPED_POLICY)  # weights_only=True
     assert PolicyConfig.from_dict(ckpt["config"]) == PolicyConfig()  # the default preset the demo trains
     made = TrainConfig.from_dict({**ckpt["train_config"], "policy": ckpt["train_config"]["policy"]})
-    assert made.init_from is not None and made.init_from.endswith("dagger3/best.pt")  # the fourth round
+    assert made.init_from is not None and made.init_from.endswith("dagger4/best.pt")  # the fifth round
 
 
 @pytest.mark.render
