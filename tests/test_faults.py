@@ -157,7 +157,8 @@ def test_ctrl_c_of_collect_keeps_finished_episodes_and_prints_no_traceback(tmp_p
 @pytest.mark.render
 def test_a_second_writer_on_one_dataset_is_refused_with_the_holders_pid(tmp_path):
     out = tmp_path / "ds"
-    long_collection = [*COLLECT[:2], "40", *COLLECT[3:], "--out", str(out)]
+    # Long enough (40 x 8 s) that the faster simulator cannot finish it while the second starts.
+    long_collection = [*COLLECT[:2], "40", COLLECT[3], "8", *COLLECT[5:], "--out", str(out)]
     first = _start(long_collection)
     lock = out / ".writer.lock"
     _wait_for(lambda: lock.exists() and lock.read_text().strip() == str(first.pid), 120, "the first writer's lock")
