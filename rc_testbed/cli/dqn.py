@@ -90,24 +90,10 @@ def _train(args) -> int:
     out = validate.output_dir("--out", args.out)
     replaced = validate.refuse_finished_output("--out", out, DQN_RUN_FILES, "a DQN run", args.overwrite)
 
-    import dataclasses
-
     from rc_testbed.dqn import DQNConfig, train
 
     fixed = {"frames": "--frames", "hidden": "--hidden", "seed": "--seed", "n_envs": "--envs"}
-    fields = {f.name for f in dataclasses.fields(DQNConfig)}
-    for key in extra:
-        if key in fixed:
-            raise ArgumentError(f"--set {key}=...: set it with {fixed[key]}")
-        if key not in fields:
-            raise ArgumentError(
-                f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields - set(fixed))}"
-            )
-    if not isinstance(extra.get("task_kwargs", {}), dict):
-        raise ArgumentError("--set task_kwargs=...: give a JSON object, e.g. task_kwargs='{\"survival_bonus\": 0}'")
-    # --set task_kwargs and --noise add to the default task keywords (no survival bonus), e.g.
-    # task_kwargs='{"end_on_crash": false}' for the recovery-by-reversing variant.
-    task_kwargs = {**DQNConfig().task_kwargs, **extra.pop("task_kwargs", {})}
+    extra, task_kwargs = _dqn_settings(extra, fixed)
     if args.noise:
         task_kwargs["rangefinder_noise_m"] = args.noise
     try:
@@ -198,23 +184,11 @@ def _sweep(args) -> int:
     validate.seed("--validation-seed", args.validation_seed, validate.SEED_MAX - args.validation_episodes + 1)
     out = validate.output_dir("--out", args.out)
     extra = _parse_set(args.set)
-    import dataclasses
 
     from rc_testbed.dqn import DQNConfig
     from rc_testbed.dqn.sweep import SweepConfig, SweepMismatch, run_sweep
 
-    fields = {f.name for f in dataclasses.fields(DQNConfig)}
-    for key in extra:
-        if key in ("frames", "seed"):
-            raise ArgumentError(f"--set {key}=...: set it with {'--frames' if key == 'frames' else '--first-seed'}")
-        if key not in fields:
-            raise ArgumentError(f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields)}")
-    if "task_kwargs" in extra:  # added to the default task keywords, as in `dqn train`
-        if not isinstance(extra["task_kwargs"], dict):
-            raise ArgumentError(
-                "--set task_kwargs=...: give a JSON object, e.g. task_kwargs='{\"end_on_crash\": false}'"
-            )
-        extra["task_kwargs"] = {**DQNConfig().task_kwargs, **extra["task_kwargs"]}
+    extra, task_kwargs = _dqn_settings(extra, {"frames": "--frames", "seed": "--first-seed"})
     try:
         sweep = SweepConfig(
             seeds=args.seeds,
@@ -226,7 +200,7 @@ def _sweep(args) -> int:
             validation_episodes=args.validation_episodes,
             validation_seed=args.validation_seed,
             time_limit_s=args.time_limit,
-            dqn=DQNConfig(frames=args.frames, **extra),
+            dqn=DQNConfig(frames=args.frames, task_kwargs=task_kwargs, **extra),
         )
     except (TypeError, ValueError) as err:
         raise ArgumentError(f"dqn sweep: {err}") from None
@@ -235,6 +209,32 @@ def _sweep(args) -> int:
     except SweepMismatch as err:
         raise ArgumentError(f"--out {err}") from None
     return 0
+
+
+def _dqn_settings(extra: dict, fixed: dict[str, str]) -> tuple[dict, dict]:
+    """(--set fields, task keywords) for a DQNConfig; `fixed` maps fields to the flag that sets them.
+
+    --set task_kwargs adds to the default task keywords (no survival bonus), e.g.
+    task_kwargs='{"end_on_crash": false}' for the recovery-by-reversing variant.
+    """
+    import dataclasses
+
+    from rc_testbed.dqn import DQNConfig
+    from rc_testbed.errors import ArgumentError
+
+    fields = {f.name for f in dataclasses.fields(DQNConfig)}
+    for key in extra:
+        if key in fixed:
+            raise ArgumentError(f"--set {key}=...: set it with {fixed[key]}")
+        if key not in fields:
+            raise ArgumentError(
+                f"--set {key}=...: DQNConfig has no field {key!r}; valid fields are {sorted(fields - set(fixed))}"
+            )
+    extra = dict(extra)
+    added = extra.pop("task_kwargs", {})
+    if not isinstance(added, dict):
+        raise ArgumentError("--set task_kwargs=...: give a JSON object, e.g. task_kwargs='{\"end_on_crash\": false}'")
+    return extra, {**DQNConfig().task_kwargs, **added}
 
 
 def _parse_set(items: list[str]) -> dict:

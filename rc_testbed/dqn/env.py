@@ -62,11 +62,11 @@ def mirror_states(states: np.ndarray) -> np.ndarray:
     distribution, so a mirrored transition (with LEFT and RIGHT swapped, see
     actions.mirror_actions) is one the agent could have met: free extra data.
     """
-    out = np.array(states, dtype=np.float32, copy=True)
-    left = [0] + list(range(STATE_DIM, out.shape[1], 3))  # left reading, then the left rates
-    right = [2] + list(range(STATE_DIM + 2, out.shape[1], 3))
-    out[:, left], out[:, right] = states[:, right], states[:, left]
-    return out
+    states = np.asarray(states, dtype=np.float32)
+    swap = np.arange(states.shape[1])
+    left = np.r_[0, STATE_DIM : states.shape[1] : 3]  # the left reading, then each frame's left rate
+    swap[left], swap[left + 2] = left + 2, left
+    return states[:, swap]
 
 
 class StateHistory:
