@@ -153,3 +153,22 @@ def test_play_loads_a_checkpoint_with_its_action_set(tmp_path):
     assert [policy(s) for s in states] == [agent.greedy(s) for s in states]
     assert policy.actions == actions and policy.task_kwargs == {"n_obstacles": 1}
     assert load_policy("rule") is rule_action
+
+
+def test_rule_exploration_takes_the_rules_action_when_exploring():
+    from rc_testbed.dqn.baselines import rule_action
+    from rc_testbed.dqn.train import _exploratory_actions
+
+    rng = np.random.default_rng(0)
+    states = np.tile(np.array([0.1, 0.9, 0.9, 0.5], np.float32), (400, 1))  # obstacle on the left: rule says right
+    assert rule_action(states[0]) == 2
+    assert _exploratory_actions(states, DQNConfig(), rng) is None  # off: the agent's own uniform draws
+    assert np.all(_exploratory_actions(states, DQNConfig(rule_exploration=1.0), rng) == 2)
+    half = _exploratory_actions(states, DQNConfig(rule_exploration=0.5), rng)
+    assert 0.55 < np.mean(half == 2) < 0.7  # half the rule's, plus a quarter of the uniform half
+    agent = DQNAgent(DQNConfig(hidden=(8,), history=1))
+    exploratory = np.full(400, 3)
+    assert np.all(agent.act(states, 1.0, rng, exploratory) == 3)  # exploring: always the given action
+    assert np.all(agent.act(states, 0.0, rng, exploratory) == agent.greedy(states[0]))
+    with pytest.raises(ValueError, match="rule_exploration"):
+        DQNConfig(rule_exploration=1.5)

@@ -81,3 +81,15 @@ def test_the_arena_is_mirror_symmetric_for_the_action_mirror():
 def test_runs_saved_before_the_mirror_load_without_it():
     assert LEGACY_DEFAULTS["mirror"] is False
     assert DQNConfig.from_dict({"frames": 10}).mirror is False
+
+
+def test_the_mirror_swaps_the_last_actions_left_and_right_too():
+    from rc_testbed.dqn.env import StateHistory
+
+    h = StateHistory(1, 2, 5.0, last_action=True)
+    h.reset(0, np.array([0.2, 0.5, 0.9, 0.4], np.float32))
+    state = h.push(0, np.array([0.1, 0.5, 0.8, 0.4], np.float32), LEFT)
+    mirrored = mirror_states(state[None], last_action=True)[0]
+    np.testing.assert_allclose(mirrored[:4], state[[2, 1, 0, 3]])
+    np.testing.assert_allclose(mirrored[4:7], state[[6, 5, 4]])
+    np.testing.assert_array_equal(mirrored[7:], np.eye(4)[RIGHT])

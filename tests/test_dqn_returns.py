@@ -148,3 +148,70 @@ def test_bad_settings_are_refused_in_one_line():
     for kwargs, message in (({"n_step": 0}, "n_step"), ({"history": 0}, "history")):
         with pytest.raises(ValueError, match=message):
             DQNConfig(**kwargs)
+
+
+def test_last_action_ends_the_state_as_a_one_hot_cleared_at_reset():
+    h = StateHistory(2, 2, 5.0, last_action=True)
+    assert state_dim(2, last_action=True) == 11
+    first = h.reset(0, _s(0.5))
+    assert first.shape == (11,) and np.all(first[7:] == 0)  # no action yet
+    v = h.push(0, _s(0.4), 2)
+    np.testing.assert_array_equal(v[7:], [0, 0, 1, 0])
+    np.testing.assert_array_equal(h.push(0, _s(0.3), 0)[7:], [1, 0, 0, 0])
+    assert np.all(h.push(1, _s(0.3), 3)[7:] == [0, 0, 0, 1])  # each copy keeps its own
+    assert np.all(h.reset(0, _s(0.5))[7:] == 0)
+    with pytest.raises(ValueError, match="action"):
+        h.push(0, _s(0.3))
+
+
+def test_vec_arena_and_run_episode_feed_the_action_just_taken():
+    envs = VecArena(1, seed=0, task_kwargs={"time_limit_s": 1.0}, history=1, last_action=True)
+    assert envs.reset().shape == (1, 8)
+    _, next_states, *_ = envs.step([2])
+    np.testing.assert_array_equal(next_states[0, 4:], [0, 0, 1, 0])
+    envs.close()
+
+    seen, taken = [], iter([0, 2, 1, 3, 1, 1, 1, 1] * 10)
+
+    class Policy:
+        history, last_action = 1, True
+
+        def __call__(self, state):
+            seen.append(state)
+            return next(taken)
+
+    env = make_env(0, {"time_limit_s": 0.3})
+    run_episode(env, Policy(), 7)
+    env.close()
+    assert np.all(seen[0][4:] == 0)
+    np.testing.assert_array_equal(np.array(seen[1:4])[:, 4:], np.eye(4)[[0, 2, 1]])
+
+
+def test_action_repeat_holds_each_decision_for_k_control_steps():
+    from rc_testbed.dqn.agent import DQNConfig, decision_gamma
+
+    assert decision_gamma(DQNConfig(gamma=0.99, action_repeat=4)) == pytest.approx(0.99**4)
+    with pytest.raises(ValueError, match="action_repeat"):
+        DQNConfig(action_repeat=0)
+    # 0.6 s episodes: 15 control steps, so decisions of 4 end with a short one.
+    envs = VecArena(1, seed=0, task_kwargs={"time_limit_s": 0.6}, action_repeat=4)
+    envs.reset()
+    taken = []
+    for _ in range(4):
+        *_, finished = envs.step([1])
+        taken.append(int(envs.control_steps[0]))
+    assert taken == [4, 4, 4, 3] and finished and finished[0].steps == 15
+    envs.close()
+
+    class Straight:
+        action_repeat = 4
+
+        def __call__(self, state):
+            return 1
+
+    env = make_env(0, {"time_limit_s": 0.6})
+    held = run_episode(env, Straight(), 7)
+    plain = run_episode(env, lambda state: 1, 7)
+    env.close()
+    assert held.steps == plain.steps == 15
+    assert held.distance_m == pytest.approx(plain.distance_m)  # the same drive, decided less often

@@ -122,7 +122,19 @@ def child(quick: bool) -> None:
         return time.perf_counter() - start
 
     def per_episode(name: str, backend: Backend, n: int) -> None:
-        times[name] = (wall(f"{name}_2n", backend, 2 * n) - wall(f"{name}_n", backend, n)) / n
+        # On a shared machine a load change between the two runs can make the 2n run no slower than
+        # the n run; such a pair says nothing, so it is run again (at most three pairs) rather than
+        # reported as a zero or negative time.
+        for _ in range(3):
+            for folder in (f"{name}_n", f"{name}_2n"):
+                shutil.rmtree(root / folder, ignore_errors=True)
+            times[name] = (wall(f"{name}_2n", backend, 2 * n) - wall(f"{name}_n", backend, n)) / n
+            if times[name] > 0:
+                return
+        raise RuntimeError(
+            f"bench backends: {name}: {2 * n} episodes took no longer than {n} in three tries; "
+            "the machine's load changed during the bench: run it again on a quieter machine"
+        )
 
     try:
         collect(root / "warm_up_local", warm_up, progress=False)  # imports, models and GL, as Ray's warm-up below

@@ -45,6 +45,12 @@ def register(subparsers) -> None:
     c.add_argument("--episodes", type=int, default=20)
     c.add_argument("--seed", type=int, default=20_000, help="first episode seed")
     c.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode (distance is censored there)")
+    c.add_argument(
+        "--privileged",
+        action="store_true",
+        help="also score a planner that sees every obstacle's true state (a ceiling for these actions; "
+        "about 4 ms a step)",
+    )
     c.add_argument("--json", help="also write the scores (IQMs, CIs, per-episode records) here")
     c.add_argument("--markdown", help="also write the results table (markdown) here")
     c.set_defaults(func=_compare)
@@ -155,9 +161,14 @@ def _compare(args) -> int:
         runs["dqn"] = [load_policy(spec) for spec in args.policy]
     runs["random"] = [RandomPolicy()]
     runs["rule"] = [rule_action]
+    labels = {"dqn": list(args.policy or []), "random": ["random"], "rule": ["rule"]}
+    if args.privileged:
+        from rc_testbed.dqn.privileged import PrivilegedPlanner
+
+        runs["privileged"] = [PrivilegedPlanner()]
+        labels["privileged"] = ["privileged planner (true obstacle states)"]
     seeds = range(args.seed, args.seed + args.episodes)
     rows = score_runs(runs, seeds, time_limit_s=args.time_limit)
-    labels = {"dqn": list(args.policy or []), "random": ["random"], "rule": ["rule"]}
     results = build_results(rows, labels)
     results["settings"] = {"heldout_seeds": [seeds.start, seeds.stop - 1], "time_limit_s": args.time_limit}
     header = f"arena/obstacle_avoid, seeds {args.seed}..{args.seed + args.episodes - 1}, {args.time_limit:g} s limit"

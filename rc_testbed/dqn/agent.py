@@ -40,6 +40,10 @@ class DQNConfig:
     gamma: float = 0.99  # discount per 40 ms step: a ~4 s horizon (about 9 m driven), past the sensors' 5 m
     n_step: int = 3  # n-step returns: r_t + ... + gamma^(n-1) r_t+n-1 + gamma^n Q(s_t+n)
     history: int = 3  # frames in the state: 1 = the current readings, k adds k - 1 rates (env.with_rates)
+    last_action: bool = False  # the previous action's one-hot ends the state (the wheels lag the command)
+    # Control steps each decision holds its action for (Atari's frame skip); gamma stays per control
+    # step, so a decision is discounted by gamma ** action_repeat and the horizon in seconds is unchanged.
+    action_repeat: int = 1
     lr_end: float | None = 5e-5  # linear decay of the learning rate to this by the last frame (None: constant)
     buffer_capacity: int = 100_000  # transitions (a whole default run)
     frames_per_update: int = 2  # one gradient step per this many frames (x batch_size: 64 samples per frame)
@@ -47,6 +51,9 @@ class DQNConfig:
     tau: float | None = 0.005  # Polyak rate per update (None: hard copies every target_update_every)
     double_dqn: bool = True  # the online net picks the next action, the target net values it
     mirror: bool = False  # mirror a random half of every batch (left <-> right; replay.mirror_half)
+    # Fraction of exploring steps that take the hand rule's action instead of a uniform one: data that
+    # survives long enough to show late crashes (as DQfD-style demonstrations do); greedy steps are the agent's.
+    rule_exploration: float = 0.0
     huber_delta: float = 1.0
     grad_clip: float = 10.0
     epsilon_start: float = 1.0
@@ -76,8 +83,12 @@ class DQNConfig:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
         if self.frames < 1 or self.observe_frames < 0:
             raise ValueError("frames must be >= 1 and observe_frames >= 0")
+        if self.action_repeat < 1:
+            raise ValueError(f"action_repeat must be >= 1, got {self.action_repeat}")
         if self.n_step < 1 or self.history < 1:
             raise ValueError(f"n_step and history must be >= 1, got {self.n_step} and {self.history}")
+        if not 0 <= self.rule_exploration <= 1:
+            raise ValueError(f"rule_exploration must be in [0, 1], got {self.rule_exploration}")
         if self.lr_end is not None and not 0 < self.lr_end <= self.lr:
             raise ValueError(f"lr_end must be in (0, lr], got {self.lr_end}")
 
@@ -96,7 +107,15 @@ class DQNConfig:
 
 
 # What a run saved before these fields existed did: 1-step returns, the current readings only.
-LEGACY_DEFAULTS = {"n_step": 1, "history": 1, "lr_end": None, "mirror": False}
+LEGACY_DEFAULTS = {
+    "n_step": 1,
+    "history": 1,
+    "lr_end": None,
+    "mirror": False,
+    "last_action": False,
+    "rule_exploration": 0.0,
+    "action_repeat": 1,
+}
 
 
 def lr_at(frame: int, config: DQNConfig) -> float:
@@ -106,6 +125,11 @@ def lr_at(frame: int, config: DQNConfig) -> float:
     span = max(1, config.frames - config.observe_frames)
     fraction = min(1.0, max(0.0, (frame - config.observe_frames) / span))
     return config.lr + fraction * (config.lr_end - config.lr)
+
+
+def decision_gamma(config: DQNConfig) -> float:
+    """The discount of one decision: gamma per control step, over the action_repeat steps it lasts."""
+    return config.gamma**config.action_repeat
 
 
 def epsilon_at(frame: int, config: DQNConfig) -> float:
@@ -137,13 +161,15 @@ def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) ->
 class GreedyPolicy:
     """A trained agent's greedy policy, with the action set and state history it was trained with.
 
-    `run_episode` reads `actions` and `history` from it; the agent itself stays stateless.
+    `run_episode` reads `actions`, `history` and `last_action` from it; the agent itself stays stateless.
     """
 
     def __init__(self, agent: DQNAgent):
         self.agent = agent
         self.actions = agent.config.actions
         self.history = agent.config.history
+        self.last_action = agent.config.last_action
+        self.action_repeat = agent.config.action_repeat
         self.task_kwargs = dict(agent.config.task_kwargs)
 
     def __call__(self, state) -> int:
@@ -156,8 +182,9 @@ class DQNAgent:
     def __init__(self, config: DQNConfig):
         self.config = config
         torch.manual_seed(config.seed)
-        self.online = QNetwork(state_dim(config.history), N_ACTIONS, config.hidden, config.dropout)
-        self.target = QNetwork(state_dim(config.history), N_ACTIONS, config.hidden, config.dropout)
+        dim = state_dim(config.history, config.last_action)
+        self.online = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
+        self.target = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
         self.target.load_state_dict(self.online.state_dict())
         self.target.eval()
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
@@ -173,11 +200,16 @@ class DQNAgent:
             self.online.train()
         return q  # (n, n_actions)
 
-    def act(self, states: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
-        """Epsilon-greedy action indices for a batch of states (n, state_dim)."""
+    def act(
+        self, states: np.ndarray, epsilon: float, rng: np.random.Generator, exploratory: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Epsilon-greedy action indices for a batch of states (n, state_dim); an exploring copy
+        takes its entry of `exploratory` (default: uniform over the actions)."""
         greedy = self.q_values(states).argmax(axis=1)
         explore = rng.random(len(greedy)) < epsilon
-        return np.where(explore, rng.integers(0, N_ACTIONS, len(greedy)), greedy)
+        if exploratory is None:
+            exploratory = rng.integers(0, N_ACTIONS, len(greedy))
+        return np.where(explore, exploratory, greedy)
 
     def greedy(self, state: np.ndarray) -> int:
         return int(self.q_values(state)[0].argmax())
@@ -194,7 +226,7 @@ class DQNAgent:
         q = self.online(s).gather(1, a[:, None]).squeeze(1)  # (B,)
         with torch.no_grad():
             next_online = self.online(s2) if c.double_dqn else None
-            target = td_targets(r, done, self.target(s2), c.gamma, next_online, steps)
+            target = td_targets(r, done, self.target(s2), decision_gamma(c), next_online, steps)
         loss = F.huber_loss(q, target, delta=c.huber_delta)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

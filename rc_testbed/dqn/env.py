@@ -12,7 +12,10 @@ distance readings, normalised to [0, 1] by the sensor range, plus its speed.
 Obstacles move, so one reading cannot tell an obstacle closing in from one
 drifting away: with `history` k > 1 the agent's state adds the k - 1 most recent
 rates of change of the three readings (`with_rates`), newest first, so the first
-four entries stay the current state (the hand rule reads those).
+four entries stay the current state (the hand rule reads those). With `last_action`
+the state ends with a one-hot of the agent's previous action (zeros at an episode's
+start): the command reaches the wheels through the car's delay and servo slew, so the
+wheels' angle now depends on what was asked before, which the readings do not show.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rc_testbed import suite
-from rc_testbed.dqn.actions import ActionConfig, action_to_command
+from rc_testbed.dqn.actions import LEFT, N_ACTIONS, RIGHT, ActionConfig, action_to_command
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 STATE_DIM = 4
@@ -37,9 +40,9 @@ def state_vector(observation, max_range_m: float) -> np.ndarray:
     return np.concatenate([r, [observation["speed"][0] / SPEED_SCALE_MPS]]).astype(np.float32)
 
 
-def state_dim(history: int = 1) -> int:
-    """Length of the agent's state for `history` frames: 4, plus 3 rates per extra frame."""
-    return STATE_DIM + 3 * (history - 1)
+def state_dim(history: int = 1, last_action: bool = False) -> int:
+    """Length of the agent's state: 4, plus 3 rates per extra frame, plus the previous action's one-hot."""
+    return STATE_DIM + 3 * (history - 1) + (N_ACTIONS if last_action else 0)
 
 
 def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
@@ -55,8 +58,9 @@ def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
     return np.concatenate([frames[:, 0, :], rates], axis=1).astype(np.float32)
 
 
-def mirror_states(states: np.ndarray) -> np.ndarray:
-    """(n, state_dim) states seen in a mirror: left and right readings (and their rates) swapped.
+def mirror_states(states: np.ndarray, last_action: bool = False) -> np.ndarray:
+    """(n, state_dim) states seen in a mirror: left and right readings (and their rates) swapped,
+    and with `last_action` the previous action's LEFT and RIGHT entries too.
 
     The arena, its obstacles and the wandering car are left-right symmetric in
     distribution, so a mirrored transition (with LEFT and RIGHT swapped, see
@@ -64,31 +68,43 @@ def mirror_states(states: np.ndarray) -> np.ndarray:
     """
     states = np.asarray(states, dtype=np.float32)
     swap = np.arange(states.shape[1])
-    left = np.r_[0, STATE_DIM : states.shape[1] : 3]  # the left reading, then each frame's left rate
+    readings_end = states.shape[1] - (N_ACTIONS if last_action else 0)
+    left = np.r_[0, STATE_DIM:readings_end:3]  # the left reading, then each frame's left rate
     swap[left], swap[left + 2] = left + 2, left
+    if last_action:
+        swap[readings_end + LEFT], swap[readings_end + RIGHT] = readings_end + RIGHT, readings_end + LEFT
     return states[:, swap]
 
 
 class StateHistory:
-    """The last k state vectors of n episodes; a reset fills all k with the first state (rates 0)."""
+    """The agent's state for n episodes: the last k state vectors (a reset fills all k with the
+    first, so rates start at 0) and, with `last_action`, the one-hot of the previous action."""
 
-    def __init__(self, n: int, history: int, max_range_m: float):
+    def __init__(self, n: int, history: int, max_range_m: float, last_action: bool = False):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         self.frames = np.zeros((n, history, STATE_DIM), dtype=np.float32)
+        self.previous = np.zeros((n, N_ACTIONS if last_action else 0), dtype=np.float32)
         self.max_range_m = max_range_m
 
     def reset(self, i: int, state: np.ndarray) -> np.ndarray:
         self.frames[i] = state
+        self.previous[i] = 0.0
         return self.vector(i)
 
-    def push(self, i: int, state: np.ndarray) -> np.ndarray:
+    def push(self, i: int, state: np.ndarray, action: int | None = None) -> np.ndarray:
+        """Add the state that `action` led to (the action is kept only with `last_action`)."""
         self.frames[i, 1:] = self.frames[i, :-1].copy()
         self.frames[i, 0] = state
+        if self.previous.shape[1]:
+            if action is None:
+                raise ValueError("this state history keeps the last action: give push() the action taken")
+            self.previous[i] = 0.0
+            self.previous[i, int(action)] = 1.0
         return self.vector(i)
 
     def vector(self, i: int) -> np.ndarray:
-        return with_rates(self.frames[i : i + 1], self.max_range_m)[0]
+        return np.concatenate([with_rates(self.frames[i : i + 1], self.max_range_m)[0], self.previous[i]])
 
 
 @dataclass
@@ -117,6 +133,8 @@ class VecArena:
         task_kwargs: dict | None = None,
         actions: ActionConfig = ActionConfig(),
         history: int = 1,
+        last_action: bool = False,
+        action_repeat: int = 1,
     ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
@@ -126,9 +144,11 @@ class VecArena:
         ]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
-        self.history = StateHistory(n_envs, history, self.max_range_m)
-        self.state_dim = state_dim(history)
+        self.history = StateHistory(n_envs, history, self.max_range_m, last_action)
+        self.state_dim = state_dim(history, last_action)
+        self.action_repeat = int(action_repeat)
         self.ended = np.zeros(n_envs, dtype=bool)  # which copies' episodes ended in the last step
+        self.control_steps = np.zeros(n_envs, dtype=int)  # control steps each copy took in the last step
         self._returns = np.zeros(n_envs)
         self._steps = np.zeros(n_envs, dtype=int)
 
@@ -162,11 +182,12 @@ class VecArena:
         finished: list[EpisodeResult] = []
         self.ended[:] = False
         for i, (env, action) in enumerate(zip(self.envs, actions)):
-            ts = env.step(action_to_command(action, self.actions))
-            next_states[i] = self.history.push(i, state_vector(ts.observation, self.max_range_m))
-            rewards[i] = ts.reward
-            self._returns[i] += ts.reward
-            self._steps[i] += 1
+            ts, reward, taken = hold_action(env, action_to_command(action, self.actions), self.action_repeat)
+            next_states[i] = self.history.push(i, state_vector(ts.observation, self.max_range_m), action)
+            rewards[i] = reward
+            self.control_steps[i] = taken
+            self._returns[i] += reward
+            self._steps[i] += taken
             if ts.last():
                 self.ended[i] = True
                 terminals[i] = float(ts.discount == 0.0)
@@ -187,29 +208,50 @@ class VecArena:
             env.close()
 
 
+def hold_action(env, command: np.ndarray, repeat: int):
+    """Step `env` with `command` `repeat` times, or until the episode ends: (last timestep, reward sum, steps)."""
+    total, taken = 0.0, 0
+    while True:
+        ts = env.step(command)
+        total += ts.reward
+        taken += 1
+        if taken == repeat or ts.last():
+            return ts, total, taken
+
+
 def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), on_step=None) -> EpisodeResult:
     """One episode of `policy(state) -> action index` from episode seed `seed` (same seed, same world).
 
     A policy with `reseed(seed)` (the random baseline) is reseeded first; a policy with
     `actions` (a trained agent) drives with the action set it learnt, not `actions`, and
-    one with `history` sees that many frames (`with_rates`);
+    one with `history` sees that many frames (`with_rates`), one with `last_action`
+    its previous action, and one with `action_repeat` k holds each action for k control steps;
     `on_step(env)`, if given, is called before every step (play uses it to record video frames).
     """
     actions = getattr(policy, "actions", actions)
+    if hasattr(policy, "bind"):
+        policy.bind(env)  # a privileged reference reads the arena's true state (dqn/privileged.py)
     if hasattr(policy, "reseed"):
         policy.reseed(int(seed))
     env.task.random.seed(seed)
     max_range = env.task.config.rangefinder_max_m
-    history = StateHistory(1, getattr(policy, "history", 1), max_range)
+    history = StateHistory(1, getattr(policy, "history", 1), max_range, getattr(policy, "last_action", False))
     ts = env.reset()
     state = history.reset(0, state_vector(ts.observation, max_range))
+    repeat = getattr(policy, "action_repeat", 1)
     total, steps = 0.0, 0
     while True:
         if on_step is not None:
             on_step(env)
-        ts = env.step(action_to_command(policy(state), actions))
-        state = history.push(0, state_vector(ts.observation, max_range))
-        total += ts.reward
-        steps += 1
+        action = policy(state)
+        if repeat == 1:
+            ts = env.step(action_to_command(action, actions))
+            reward, taken = ts.reward, 1
+        else:
+            # on_step sees only a decision's first frame here: play's videos of such an agent skip frames.
+            ts, reward, taken = hold_action(env, action_to_command(action, actions), repeat)
+        state = history.push(0, state_vector(ts.observation, max_range), action)
+        total += reward
+        steps += taken
         if ts.last():
             return EpisodeResult(seed, float(env.task.progress_m[0]), steps, env.task.status, total)

@@ -103,7 +103,9 @@ class NStepWindows:
         return out
 
 
-def mirror_half(batch: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
+def mirror_half(
+    batch: dict[str, np.ndarray], rng: np.random.Generator, last_action: bool = False
+) -> dict[str, np.ndarray]:
     """The batch with a random half of its transitions mirrored left <-> right (states and actions).
 
     Rewards, terminals and steps are unchanged by a mirror: the arena's reward (forward
@@ -112,6 +114,6 @@ def mirror_half(batch: dict[str, np.ndarray], rng: np.random.Generator) -> dict[
     flip = rng.random(len(batch["actions"])) < 0.5
     out = dict(batch)
     for key in ("states", "next_states"):
-        out[key] = np.where(flip[:, None], mirror_states(batch[key]), batch[key])
+        out[key] = np.where(flip[:, None], mirror_states(batch[key], last_action), batch[key])
     out["actions"] = np.where(flip, mirror_actions(batch["actions"]), batch["actions"])
     return out

@@ -25,8 +25,9 @@ import numpy as np
 import torch
 
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
-from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, epsilon_at, lr_at
-from rc_testbed.dqn.baselines import Score
+from rc_testbed.dqn.actions import N_ACTIONS
+from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at
+from rc_testbed.dqn.baselines import Score, rule_action
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S
@@ -70,6 +71,16 @@ def evaluate_greedy(agent: DQNAgent, config: DQNConfig, env=None) -> dict:
     }
 
 
+def _exploratory_actions(states: np.ndarray, config: DQNConfig, rng: np.random.Generator) -> np.ndarray | None:
+    """What each copy does if it explores this step, for a `rule_exploration` share the hand rule's
+    action (None without: the agent draws uniform ones, the random stream of runs before the option)."""
+    if config.rule_exploration <= 0:
+        return None
+    uniform = rng.integers(0, N_ACTIONS, len(states))
+    rule = np.array([rule_action(state) for state in states])
+    return np.where(rng.random(len(states)) < config.rule_exploration, rule, uniform)
+
+
 def train(config: DQNConfig, out_dir, log=print) -> dict:
     """Train for `config.frames` frames; returns a summary (also written as summary.json)."""
 
@@ -81,10 +92,18 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     write_json_atomic(out / "config.json", config.to_dict())
     rng = np.random.default_rng(config.seed)
     agent = DQNAgent(config)
-    envs = VecArena(config.n_envs, config.seed, config.task_kwargs, config.actions, config.history)
-    windows = NStepWindows(config.n_envs, config.n_step, config.gamma)
+    envs = VecArena(
+        config.n_envs,
+        config.seed,
+        config.task_kwargs,
+        config.actions,
+        config.history,
+        config.last_action,
+        config.action_repeat,
+    )
+    windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
-    buffer = ReplayBuffer(config.buffer_capacity, state_dim(config.history))
+    buffer = ReplayBuffer(config.buffer_capacity, state_dim(config.history, config.last_action))
     loss_log = _Csv(out / "loss.csv", ["frame", "updates", "epsilon", "loss"])
     episode_log = _Csv(out / "episodes.csv", ["episode", "frame", "distance_m", "steps", "status", "return"])
     eval_log = _Csv(out / "eval.csv", ["frame", "median_distance_m", "mean_distance_m", "crash_fraction"])
@@ -101,7 +120,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     try:
         while frame < config.frames:
             epsilon = epsilon_at(frame, config)
-            actions = agent.act(states, epsilon, rng)
+            actions = agent.act(states, epsilon, rng, _exploratory_actions(states, config, rng))
             t0 = time.perf_counter()
             new_states, next_states, rewards, terminals, finished = envs.step(actions)
             env_time += time.perf_counter() - t0
@@ -111,7 +130,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                 ):
                     buffer.add(*transition)
             states = new_states
-            frame += envs.n_envs
+            frame += int(envs.control_steps.sum())
             for result in finished:
                 episodes += 1
                 best = max(best, result.distance_m)
@@ -124,7 +143,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                 while update_debt >= 1:
                     update_debt -= 1
                     batch = buffer.sample(config.batch_size, rng)
-                    losses.append(agent.update(mirror_half(batch, rng) if config.mirror else batch))
+                    losses.append(agent.update(mirror_half(batch, rng, config.last_action) if config.mirror else batch))
                     if len(losses) == config.loss_window:
                         loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
                         losses.clear()
