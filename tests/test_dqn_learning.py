@@ -16,17 +16,18 @@ TASK = {"n_obstacles": 0, "other_car": False}
 
 def short_config(seed: int = 0) -> DQNConfig:
     return DQNConfig(
-        frames=4000,
+        frames=8000,  # 500 decisions of 4 copies at the default action_repeat of 4
         observe_frames=500,
         n_envs=4,
+        frames_per_update=1,  # with 4 copies: 4 updates per decision, 2,000 in all
         hidden=(64, 64),
         lr=1e-3,
         target_update_every=200,
-        epsilon_decay_frames=2000,
-        eval_every=2000,
+        epsilon_decay_frames=4000,
+        eval_every=4000,
         eval_episodes=2,
         eval_time_limit_s=8.0,
-        checkpoint_every=2000,
+        checkpoint_every=4000,
         loss_window=100,
         seed=seed,
         task_kwargs=TASK,
@@ -42,14 +43,16 @@ def test_short_training_beats_random(tmp_path):
         "episodes.csv",
         "eval.csv",
         "final.pt",
-        "ckpt_002000.pt",
+        "ckpt_004000.pt",
         "loss.png",
         "distance.png",
         "eval.png",
     ):
         assert (tmp_path / name).exists(), name
     assert json.loads((tmp_path / "config.json").read_text())["hidden"] == [64, 64]
-    assert summary["frames"] == 4000
+    config = short_config()
+    # Training stops at the first step that reaches `frames`; a step adds up to n_envs x action_repeat.
+    assert 8000 <= summary["frames"] < 8000 + config.n_envs * config.action_repeat
     agent = DQNAgent.load(tmp_path / "final.pt")
     policies = {"dqn": GreedyPolicy(agent), "random": RandomPolicy()}  # GreedyPolicy: with its state history
     scores = score_policies(policies, range(500, 508), task_kwargs=TASK, time_limit_s=10.0)

@@ -210,7 +210,9 @@ def test_action_repeat_holds_each_decision_for_k_control_steps():
             return 1
 
     env = make_env(0, {"time_limit_s": 0.6})
-    held = run_episode(env, Straight(), 7)
+    frames = []
+    held = run_episode(env, Straight(), 7, on_step=lambda e: frames.append(e.physics.data.time))
+    assert len(frames) == 15  # a video of a held action still gets every control step
     plain = run_episode(env, lambda state: 1, 7)
     env.close()
     assert held.steps == plain.steps == 15

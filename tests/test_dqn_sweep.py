@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -80,7 +81,12 @@ def test_an_unfinished_seed_is_trained_afresh(tmp_path):
 
 
 def test_best_checkpoint_is_chosen_on_validation_episodes_and_stated(tmp_path):
+    final = run_sweep(tiny_sweep(seeds=1), tmp_path, log=lambda line: None)
     results = run_sweep(tiny_sweep(seeds=1, checkpoint="best"), tmp_path, log=lambda line: None)
+    # Both tables are kept; results.json is the latest.
+    assert json.loads((tmp_path / "results_final.json").read_text())["settings"] == final["settings"]
+    assert json.loads((tmp_path / "results.json").read_text())["settings"] == results["settings"]
+    assert (tmp_path / "results_best.md").read_text() == (tmp_path / "results.md").read_text()
     record = json.loads((tmp_path / "seed_0" / "heldout.json").read_text())
     means = record["chosen"]["validation_mean_m"]
     assert set(means) == {"ckpt_000100.pt", "ckpt_000200.pt", "final.pt"}
@@ -141,3 +147,13 @@ def test_compare_takes_several_checkpoints_and_reports_iqm(tmp_path, capsys):
     assert results["dqn"]["distance_m"]["runs"] == 2
     assert results["dqn"]["runs"] == policies
     assert "IQM distance" in out_md.read_text() and "IQM" in capsys.readouterr().out
+
+
+def test_the_curve_matches_evaluations_that_land_past_their_frame(tmp_path):
+    # Held actions: each step adds up to 2 copies x 3 frames, so evaluations run at 102, 204 or so.
+    dqn = dataclasses.replace(tiny_sweep().dqn, action_repeat=3)
+    run_sweep(tiny_sweep(dqn=dqn), tmp_path, log=lambda line: None)
+    frames = [int(line.split(",")[0]) for line in (tmp_path / "seed_0" / "eval.csv").read_text().splitlines()[1:]]
+    assert frames and all(f % 100 for f in frames)  # not on the multiples themselves
+    curve = json.loads((tmp_path / "curve.json").read_text())
+    assert [p["frame"] for p in curve["points"]] == [100, 200]

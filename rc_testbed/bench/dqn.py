@@ -66,8 +66,9 @@ def run(quick: bool = False) -> list[Figure]:
     single = _frames_per_s(1, frames)
     batched = _frames_per_s(config.n_envs, frames)
     updates = _updates_per_s(200 if quick else 1000)
-    # Default run: 100k frames, an update per frames_per_update frames after the observed ones, no evaluations.
-    n_updates = (config.frames - config.observe_frames) / config.frames_per_update
+    # Default run: 100k frames; after the observed ones, an update per frames_per_update copy-decisions
+    # (each decision is action_repeat frames); no evaluations.
+    n_updates = (config.frames - config.observe_frames) / (config.frames_per_update * config.action_repeat)
     projected_min = (config.frames / batched + n_updates / updates) / 60
     return [
         Figure(

@@ -41,12 +41,13 @@ class DQNConfig:
     n_step: int = 3  # n-step returns: r_t + ... + gamma^(n-1) r_t+n-1 + gamma^n Q(s_t+n)
     history: int = 3  # frames in the state: 1 = the current readings, k adds k - 1 rates (env.with_rates)
     last_action: bool = False  # the previous action's one-hot ends the state (the wheels lag the command)
-    # Control steps each decision holds its action for (Atari's frame skip); gamma stays per control
-    # step, so a decision is discounted by gamma ** action_repeat and the horizon in seconds is unchanged.
-    action_repeat: int = 1
+    # Control steps each decision holds its action for (Atari's frame skip): 4 = a decision every 160 ms.
+    # gamma stays per control step, so a decision is discounted by gamma ** action_repeat and the horizon
+    # in seconds is unchanged. Over 5 seeds, 4 gave an IQM of 39.6 m against 31.5 m for 1 (README).
+    action_repeat: int = 4
     lr_end: float | None = 5e-5  # linear decay of the learning rate to this by the last frame (None: constant)
     buffer_capacity: int = 100_000  # transitions (a whole default run)
-    frames_per_update: int = 2  # one gradient step per this many frames (x batch_size: 64 samples per frame)
+    frames_per_update: int = 2  # one gradient step per this many transitions (copy-decisions) stored
     target_update_every: int = 1_000  # updates between hard target copies (used when tau is None)
     tau: float | None = 0.005  # Polyak rate per update (None: hard copies every target_update_every)
     double_dqn: bool = True  # the online net picks the next action, the target net values it

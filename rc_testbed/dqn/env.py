@@ -208,10 +208,15 @@ class VecArena:
             env.close()
 
 
-def hold_action(env, command: np.ndarray, repeat: int):
-    """Step `env` with `command` `repeat` times, or until the episode ends: (last timestep, reward sum, steps)."""
+def hold_action(env, command: np.ndarray, repeat: int, on_step=None):
+    """Step `env` with `command` `repeat` times, or until the episode ends: (last timestep, reward sum, steps).
+
+    `on_step(env)`, if given, is called before every control step (a video keeps every frame).
+    """
     total, taken = 0.0, 0
     while True:
+        if on_step is not None:
+            on_step(env)
         ts = env.step(command)
         total += ts.reward
         taken += 1
@@ -226,7 +231,7 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
     `actions` (a trained agent) drives with the action set it learnt, not `actions`, and
     one with `history` sees that many frames (`with_rates`), one with `last_action`
     its previous action, and one with `action_repeat` k holds each action for k control steps;
-    `on_step(env)`, if given, is called before every step (play uses it to record video frames).
+    `on_step(env)`, if given, is called before every control step (play uses it to record video frames).
     """
     actions = getattr(policy, "actions", actions)
     if hasattr(policy, "bind"):
@@ -241,15 +246,8 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
     repeat = getattr(policy, "action_repeat", 1)
     total, steps = 0.0, 0
     while True:
-        if on_step is not None:
-            on_step(env)
         action = policy(state)
-        if repeat == 1:
-            ts = env.step(action_to_command(action, actions))
-            reward, taken = ts.reward, 1
-        else:
-            # on_step sees only a decision's first frame here: play's videos of such an agent skip frames.
-            ts, reward, taken = hold_action(env, action_to_command(action, actions), repeat)
+        ts, reward, taken = hold_action(env, action_to_command(action, actions), repeat, on_step)
         state = history.push(0, state_vector(ts.observation, max_range), action)
         total += reward
         steps += taken

@@ -4,6 +4,7 @@
     SWEEP/seed_<k>/           a `dqn train` run folder, plus heldout.json (its scored checkpoint)
     SWEEP/results.json        report.build_results: IQMs with 95 % CIs, per-seed median/mean
     SWEEP/results.md          the same as a markdown table
+    SWEEP/results_final.*, results_best.*   the same per checkpoint choice (results.* is the latest)
     SWEEP/curve.png, curve.json   the greedy evaluation curve: IQM and CI across seeds per frame
 
 Resumable: a seed whose run finished (summary.json, final.pt, same config) is not
@@ -199,12 +200,15 @@ def run_sweep(sweep: SweepConfig, out_dir, log=print) -> dict:
         "training_seeds": seeds,
         "frames": sweep.dqn.frames,
     }
-    write_json_atomic(out / "results.json", results)
     header = (
         f"arena/obstacle_avoid, {sweep.seeds} training seeds x {sweep.dqn.frames:,} frames, checkpoint: {chosen}; "
         f"held-out episode seeds {held.start}..{held.stop - 1}, {sweep.time_limit_s:g} s each"
     )
-    (out / "results.md").write_text(markdown_table(results, header))
+    # results.* is the latest scoring; results_<checkpoint>.* keeps each choice, so scoring the
+    # best checkpoints after the final ones (or back) never drops the other's table.
+    for stem in ("results", f"results_{sweep.checkpoint}"):
+        write_json_atomic(out / f"{stem}.json", results)
+        (out / f"{stem}.md").write_text(markdown_table(results, header))
     curve = learning_curve([out / f"seed_{s}" for s in seeds], sweep.bootstrap_reps)
     write_json_atomic(out / "curve.json", curve)
     try:
@@ -221,6 +225,9 @@ def learning_curve(run_dirs: list[Path], reps: int = 2000) -> dict:
     """Per evaluation frame: IQM and 95 % CI of greedy distance over seeds x evaluation episodes.
 
     Runs without eval_episodes.csv (trained before it was written) are left out and listed.
+    An evaluation runs at the first frame at or past each multiple of `eval_every` (past it
+    when a step adds several frames: 8 copies, or held actions), so evaluations are matched
+    across runs by that multiple, which is the frame a point reports.
     """
     per_run: list[dict[int, list[float]]] = []
     used, missing = [], []
@@ -230,9 +237,11 @@ def learning_curve(run_dirs: list[Path], reps: int = 2000) -> dict:
         if not path.exists():
             missing.append(str(run_dir))
             continue
+        every = _eval_every(run_dir)
         with open(path, newline="") as handle:
             for row in csv.DictReader(handle):
-                by_frame.setdefault(int(row["frame"]), []).append(float(row["distance_m"]))
+                due = int(row["frame"]) // every * every
+                by_frame.setdefault(due, []).append(float(row["distance_m"]))
         per_run.append(by_frame)
         used.append(str(run_dir))
     frames = sorted(set.intersection(*(set(r) for r in per_run))) if per_run else []
@@ -244,3 +253,11 @@ def learning_curve(run_dirs: list[Path], reps: int = 2000) -> dict:
             {"frame": frame, "iqm_m": point, "ci_m": [low, high], "per_run_median_m": list(np.median(matrix, 1))}
         )
     return {"runs": used, "left_out": missing, "points": points}
+
+
+def _eval_every(run_dir: Path) -> int:
+    """The run's evaluation interval (frames), from its config.json (today's default if unreadable)."""
+    try:
+        return int(json.loads((run_dir / "config.json").read_text())["eval_every"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return DQNConfig().eval_every

@@ -7,7 +7,8 @@ Outputs in `out_dir`:
   eval.csv             frame, median/mean distance (m) and crash fraction of greedy episodes on fixed seeds
   eval_episodes.csv    frame, episode seed, distance_m, time_s of every greedy evaluation episode
                        (what the sweep's across-seed learning curve is made of)
-  ckpt_<frame>.pt      every `checkpoint_every` frames, and final.pt (interrupted.pt after Ctrl-C)
+  ckpt_<frame>.pt      every `checkpoint_every` frames (named by that multiple), and final.pt
+                       (interrupted.pt after Ctrl-C)
   loss.png, distance.png, eval.png   (plots.py)
 
 The report's "evaluation score" was Keras' loss on the last training batch; a
@@ -164,8 +165,10 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                     f"eval median {score['median_distance_m']:.1f} m  {rate:.0f} frames/s"
                 )
             if frame >= next_ckpt:
+                # Named by the multiple it was due at (the file keeps the exact frame): a step adds
+                # n_envs x action_repeat frames, so the frame itself may be just past it.
+                agent.save(out / f"ckpt_{next_ckpt:06d}.pt", frame)
                 next_ckpt += config.checkpoint_every
-                agent.save(out / f"ckpt_{frame:06d}.pt", frame)
     except KeyboardInterrupt:
         # Ctrl-C keeps what was learnt: the agent so far and every log row written.
         interrupted = True
