@@ -49,7 +49,9 @@ def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
     """(n, k, 4) recent state vectors, newest first -> (n, state_dim(k)): the newest plus reading rates.
 
     Rate j is (reading_j - reading_j+1) per control step, in units of SPEED_SCALE_MPS
-    (a wall approached head-on at 3 m/s reads -1), clipped to +-RATE_CLIP.
+    (a wall approached head-on at 3 m/s reads -1), clipped to +-RATE_CLIP. The frames are
+    one decision apart: with `action_repeat` k the rate is k times that (a wall at 3 m/s
+    reads -4, clipped to -2), which is what the agents of the README were trained on.
     """
     n, k, _ = frames.shape
     scale = max_range_m / (CONTROL_TIMESTEP_S * SPEED_SCALE_MPS)
