@@ -217,3 +217,22 @@ def test_action_repeat_holds_each_decision_for_k_control_steps():
     env.close()
     assert held.steps == plain.steps == 15
     assert held.distance_m == pytest.approx(plain.distance_m)  # the same drive, decided less often
+
+
+def test_rates_stay_per_control_step_when_frames_are_decisions_apart():
+    from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, rate_steps
+
+    max_m = 5.0
+    older = np.array([1.0, 2.0 / max_m, 1.0, 0.5])
+    newer = np.array([1.0, 1.52 / max_m, 1.0, 0.5])  # 0.48 m closer over 4 control steps: 3 m/s
+    held = with_rates(np.stack([newer, older])[None], max_m, steps_apart=4)[0]
+    assert held[5] == pytest.approx(-1.0, rel=1e-4)  # the same -1 a per-step frame pair gives at 3 m/s
+    assert with_rates(np.stack([newer, older])[None], max_m)[0][5] == -2.0  # per decision: clipped
+    h = StateHistory(1, 2, max_m, steps_apart=4)
+    h.reset(0, older.astype(np.float32))
+    assert h.push(0, newer.astype(np.float32))[5] == pytest.approx(-1.0, rel=1e-4)
+    assert rate_steps(DQNConfig(rates_per_step=True)) == 4
+    assert rate_steps(DQNConfig()) == 1  # the defaults: rates per decision of 4 steps
+    # Agents saved before the option saw per-decision rates, and keep seeing them.
+    old = {k: v for k, v in DQNConfig().to_dict().items() if k != "rates_per_step"}
+    assert GreedyPolicy(DQNAgent(DQNConfig.from_dict(old))).rate_steps == 1

@@ -45,6 +45,10 @@ class DQNConfig:
     # gamma stays per control step, so a decision is discounted by gamma ** action_repeat and the horizon
     # in seconds is unchanged. Over 5 seeds, 4 gave an IQM of 39.6 m against 31.5 m for 1 (README).
     action_repeat: int = 4
+    # Reading rates per control step whatever the decision interval (True), or per decision (False:
+    # k times larger with held actions, so they clip at closing speeds over 1.5 m/s). Over 5 seeds
+    # True scored an IQM of 34.5 m against 39.6 m (README), so the saturating rates stay the default.
+    rates_per_step: bool = False
     lr_end: float | None = 5e-5  # linear decay of the learning rate to this by the last frame (None: constant)
     buffer_capacity: int = 100_000  # transitions (a whole default run)
     frames_per_update: int = 2  # one gradient step per this many transitions (copy-decisions) stored
@@ -116,6 +120,7 @@ LEGACY_DEFAULTS = {
     "last_action": False,
     "rule_exploration": 0.0,
     "action_repeat": 1,
+    "rates_per_step": False,
 }
 
 
@@ -126,6 +131,11 @@ def lr_at(frame: int, config: DQNConfig) -> float:
     span = max(1, config.frames - config.observe_frames)
     fraction = min(1.0, max(0.0, (frame - config.observe_frames) / span))
     return config.lr + fraction * (config.lr_end - config.lr)
+
+
+def rate_steps(config: DQNConfig) -> int:
+    """Control steps between the frames the state's rates are taken over, as `with_rates` divides them."""
+    return config.action_repeat if config.rates_per_step else 1
 
 
 def decision_gamma(config: DQNConfig) -> float:
@@ -171,6 +181,7 @@ class GreedyPolicy:
         self.history = agent.config.history
         self.last_action = agent.config.last_action
         self.action_repeat = agent.config.action_repeat
+        self.rate_steps = rate_steps(agent.config)
         self.task_kwargs = dict(agent.config.task_kwargs)
 
     def __call__(self, state) -> int:

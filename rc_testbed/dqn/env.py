@@ -45,16 +45,17 @@ def state_dim(history: int = 1, last_action: bool = False) -> int:
     return STATE_DIM + 3 * (history - 1) + (N_ACTIONS if last_action else 0)
 
 
-def with_rates(frames: np.ndarray, max_range_m: float) -> np.ndarray:
+def with_rates(frames: np.ndarray, max_range_m: float, steps_apart: int = 1) -> np.ndarray:
     """(n, k, 4) recent state vectors, newest first -> (n, state_dim(k)): the newest plus reading rates.
 
     Rate j is (reading_j - reading_j+1) per control step, in units of SPEED_SCALE_MPS
-    (a wall approached head-on at 3 m/s reads -1), clipped to +-RATE_CLIP. The frames are
-    one decision apart: with `action_repeat` k the rate is k times that (a wall at 3 m/s
-    reads -4, clipped to -2), which is what the agents of the README were trained on.
+    (a wall approached head-on at 3 m/s reads -1), clipped to +-RATE_CLIP, for frames
+    `steps_apart` control steps apart. (By default, `DQNConfig.rates_per_step` False, agents
+    with held actions see steps_apart = 1 on frames one decision apart: their rates are k
+    times these and clip at closing speeds over 1.5 m/s; that scored better, README.)
     """
     n, k, _ = frames.shape
-    scale = max_range_m / (CONTROL_TIMESTEP_S * SPEED_SCALE_MPS)
+    scale = max_range_m / (CONTROL_TIMESTEP_S * steps_apart * SPEED_SCALE_MPS)
     rates = (frames[:, :-1, :3] - frames[:, 1:, :3]) * scale  # (n, k - 1, 3)
     rates = np.clip(rates, -RATE_CLIP, RATE_CLIP).reshape(n, 3 * (k - 1))
     return np.concatenate([frames[:, 0, :], rates], axis=1).astype(np.float32)
@@ -82,12 +83,13 @@ class StateHistory:
     """The agent's state for n episodes: the last k state vectors (a reset fills all k with the
     first, so rates start at 0) and, with `last_action`, the one-hot of the previous action."""
 
-    def __init__(self, n: int, history: int, max_range_m: float, last_action: bool = False):
+    def __init__(self, n: int, history: int, max_range_m: float, last_action: bool = False, steps_apart: int = 1):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         self.frames = np.zeros((n, history, STATE_DIM), dtype=np.float32)
         self.previous = np.zeros((n, N_ACTIONS if last_action else 0), dtype=np.float32)
         self.max_range_m = max_range_m
+        self.steps_apart = steps_apart  # control steps between frames, for the rates
 
     def reset(self, i: int, state: np.ndarray) -> np.ndarray:
         self.frames[i] = state
@@ -106,7 +108,8 @@ class StateHistory:
         return self.vector(i)
 
     def vector(self, i: int) -> np.ndarray:
-        return np.concatenate([with_rates(self.frames[i : i + 1], self.max_range_m)[0], self.previous[i]])
+        rates = with_rates(self.frames[i : i + 1], self.max_range_m, self.steps_apart)[0]
+        return np.concatenate([rates, self.previous[i]])
 
 
 @dataclass
@@ -137,6 +140,7 @@ class VecArena:
         history: int = 1,
         last_action: bool = False,
         action_repeat: int = 1,
+        rate_steps: int = 1,
     ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
@@ -146,7 +150,7 @@ class VecArena:
         ]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
-        self.history = StateHistory(n_envs, history, self.max_range_m, last_action)
+        self.history = StateHistory(n_envs, history, self.max_range_m, last_action, rate_steps)
         self.state_dim = state_dim(history, last_action)
         self.action_repeat = int(action_repeat)
         self.ended = np.zeros(n_envs, dtype=bool)  # which copies' episodes ended in the last step
@@ -231,7 +235,7 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
 
     A policy with `reseed(seed)` (the random baseline) is reseeded first; a policy with
     `actions` (a trained agent) drives with the action set it learnt, not `actions`, and
-    one with `history` sees that many frames (`with_rates`), one with `last_action`
+    one with `history` sees that many frames (`with_rates`, `rate_steps` apart), one with `last_action`
     its previous action, and one with `action_repeat` k holds each action for k control steps;
     `on_step(env)`, if given, is called before every control step (play uses it to record video frames).
     """
@@ -242,7 +246,13 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
         policy.reseed(int(seed))
     env.task.random.seed(seed)
     max_range = env.task.config.rangefinder_max_m
-    history = StateHistory(1, getattr(policy, "history", 1), max_range, getattr(policy, "last_action", False))
+    history = StateHistory(
+        1,
+        getattr(policy, "history", 1),
+        max_range,
+        getattr(policy, "last_action", False),
+        getattr(policy, "rate_steps", 1),
+    )
     ts = env.reset()
     state = history.reset(0, state_vector(ts.observation, max_range))
     repeat = getattr(policy, "action_repeat", 1)

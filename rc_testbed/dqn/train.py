@@ -27,7 +27,7 @@ import torch
 
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.actions import N_ACTIONS
-from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at
+from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at, rate_steps
 from rc_testbed.dqn.baselines import Score, rule_action
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
@@ -101,6 +101,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         config.history,
         config.last_action,
         config.action_repeat,
+        rate_steps(config),
     )
     windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
