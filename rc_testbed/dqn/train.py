@@ -98,10 +98,10 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         config.seed,
         config.task_kwargs,
         config.actions,
-        config.history,
-        config.last_action,
-        config.action_repeat,
-        rate_steps(config),
+        history=config.history,
+        last_action=config.last_action,
+        action_repeat=config.action_repeat,
+        rate_steps=rate_steps(config),
     )
     windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
