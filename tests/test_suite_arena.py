@@ -75,6 +75,45 @@ def test_rays_read_distance_to_a_wall(x0):
     np.testing.assert_allclose(r, expected, atol=0.02)
 
 
+def test_beam_directions_fan_the_axis_evenly_about_up():
+    dirs = arena.beam_directions(np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 30.0, 5)
+    np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1.0)
+    np.testing.assert_allclose(dirs[:, 2], 0.0, atol=1e-12)  # a level car's fan stays horizontal
+    np.testing.assert_allclose(np.degrees(np.arctan2(dirs[:, 1], dirs[:, 0])), [-15, -7.5, 0, 7.5, 15])
+    tilted = arena.beam_directions(np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), 90.0, 3)
+    h = np.sqrt(0.5)  # +-45 deg about z from +y, right-handed: negative angles turn towards +x
+    np.testing.assert_allclose(tilted, [[h, h, 0], [0, 1, 0], [-h, h, 0]], atol=1e-12)
+
+
+def test_a_beam_reads_its_nearest_ray_on_a_wall():
+    env = _env(n_obstacles=0, other_car=False, rangefinder_beam_deg=30.0)
+    env.reset()
+    _place_ego(env, 3.0, 0.0, 0.0)  # facing the east wall at x = +6
+    r = env.task.rangefinder(env.physics, noise=False)
+    wall = env.task.config.half_m
+    # The centre beam's nearest ray is its axis, normal to the wall; a side beam's is its
+    # inner edge, 45 - 15 = 30 deg off the wall's normal (nearer than its axis at 45 deg).
+    expected = [(wall - 3.24) / np.cos(np.radians(30)), wall - 3.25, (wall - 3.24) / np.cos(np.radians(30))]
+    np.testing.assert_allclose(r, expected, atol=0.02)
+
+
+def test_a_beam_sees_a_post_that_slips_between_thin_rays():
+    readings = {}
+    for beam in (0.0, 30.0):
+        env = _env(n_obstacles=1, other_car=False, obstacle_speed_mps=[0.0, 0.0], rangefinder_beam_deg=beam)
+        env.reset()
+        _place_ego(env, -3.0, 0.0, 0.0)
+        task, physics = env.task, env.physics
+        post = np.array([-3.0 + 0.25 + 2.0 * np.cos(np.radians(12)), 2.0 * np.sin(np.radians(12))])
+        task.obstacle_pos[0] = post  # the 0.2 m post, 12 deg left of the heading, 2 m from the bumper
+        physics.data.mocap_pos[task._ids["mocap"][0], :2] = post
+        physics.forward()
+        readings[beam] = env.task.rangefinder(physics, noise=False)
+    wall = 6.0 - (-3.0 + 0.25)
+    np.testing.assert_allclose(readings[0.0][1], min(wall, 5.0), atol=0.02)  # the thin centre ray misses it
+    assert 1.7 < readings[30.0][1] < 1.9  # the beam's 7.5 and 15 deg rays hit its near side
+
+
 def test_a_miss_reads_the_maximum_range():
     env = _env(n_obstacles=0, other_car=False, rangefinder_max_m=2.0)
     env.reset()
@@ -147,3 +186,7 @@ def test_config_validation():
         arena.ObstacleAvoidConfig(obstacle_shapes=("sphere",))
     with pytest.raises(ValueError, match="obstacle_speed_mps"):
         arena.ObstacleAvoidConfig(obstacle_speed_mps=(1.0, 0.5))
+    with pytest.raises(ValueError, match="rangefinder_beam_deg"):
+        arena.ObstacleAvoidConfig(rangefinder_beam_deg=120.0)
+    with pytest.raises(ValueError, match="rangefinder_beam_rays"):
+        arena.ObstacleAvoidConfig(rangefinder_beam_deg=20.0, rangefinder_beam_rays=1)

@@ -20,7 +20,7 @@ Observations (`OrderedDict`)
   | pose           | (3,)   | m, rad         | x, y, yaw in the world frame (arena centred on the origin) |
   | progress       | (1,)   | m              | distance driven forward since the start (signed odometer: reversing subtracts) |
   | others_ego_frame | (1, 4) | m, m, m/s, rad | car1 in the ego frame: ahead, left, its speed, relative yaw (only with `other_car`) |
-  | rangefinder    | (3,)   | m              | left, centre, right ray lengths in [0, rangefinder_max_m]; a miss reads the max |
+  | rangefinder    | (3,)   | m              | left, centre, right ray lengths in [0, rangefinder_max_m]; a miss reads the max (with `rangefinder_beam_deg` > 0: each sensor's nearest hit over its beam) |
   | fisheye        | (160,160,3) | uint8     | only with `pixels=True`                                   |
 
 Reward per step (terms in `task.reward_terms`):
@@ -98,6 +98,10 @@ class ObstacleAvoidConfig:
     other_steer_noise: float = 0.25  # std of car1's steering random walk per control step
     rangefinder_max_m: float = 5.0  # readings are clipped here; a miss reads this
     rangefinder_noise_m: float = 0.0  # std of Gaussian noise added to each reading
+    # Full opening angle of each sensor's beam. 0: one thin ray (the report's "arm"); a real
+    # ultrasonic ranger (HC-SR04 class) answers with the nearest echo in a cone of ~15-30 deg.
+    rangefinder_beam_deg: float = 0.0
+    rangefinder_beam_rays: int = 5  # horizontal rays spread evenly over a beam; its reading is their minimum
     start_margin_m: float = 1.5  # the ego starts at least this far from the walls
     spawn_clearance_m: float = 1.5  # obstacles and car1 start at least this far from the ego (surface gap)
     start_speed_mps: float = 0.0
@@ -125,6 +129,11 @@ class ObstacleAvoidConfig:
         if not 0 <= lo <= hi:
             raise ValueError(
                 f"obstacle_speed_mps must be (min, max) with 0 <= min <= max, got {self.obstacle_speed_mps}"
+            )
+        if not 0.0 <= self.rangefinder_beam_deg < 90.0 or self.rangefinder_beam_rays < 2:
+            raise ValueError(
+                "rangefinder_beam_deg must be in [0, 90) and rangefinder_beam_rays >= 2, got "
+                f"{self.rangefinder_beam_deg} and {self.rangefinder_beam_rays}"
             )
         if 2 * self.start_margin_m >= self.arena_size_m:
             raise ValueError("start_margin_m leaves no room to start in the arena")
@@ -257,6 +266,18 @@ def rangefinder_metres(raw: np.ndarray, hit_heights_m: np.ndarray, max_m: float)
     raw = np.asarray(raw, dtype=float)
     miss = (raw < 0) | (hit_heights_m < FLOOR_HIT_HEIGHT_M)
     return np.where(miss, max_m, np.minimum(raw, max_m))
+
+
+def beam_directions(axis: np.ndarray, up: np.ndarray, beam_deg: float, n_rays: int) -> np.ndarray:
+    """(n_rays, 3) unit directions fanned evenly over `beam_deg` about `up`, centred on `axis`.
+
+    Rodrigues' rotation of the sensor's axis about the car's up axis: rays stay at the
+    axis's height above the floor when the car is level (the fan is horizontal).
+    """
+    axis, up = np.asarray(axis, float), np.asarray(up, float)
+    angles = np.radians(np.linspace(-beam_deg / 2, beam_deg / 2, n_rays))[:, None]
+    cross, along = np.cross(up, axis), up * np.dot(up, axis)
+    return axis * np.cos(angles) + cross * np.sin(angles) + along * (1 - np.cos(angles))
 
 
 def wander_steering(x, y, yaw, previous, kick, half_m: float, lookahead_m: float = 2.0, margin_m: float = 1.2):
@@ -436,14 +457,36 @@ class ObstacleAvoid(RCTask):
             self._lookup(physics)
         assert self._ids is not None
         d = physics.data
-        raw = d.sensordata[self._ids["sensor_adr"]]
         sites = self._ids["sites"]
-        # Hit height = site height + length * z component of the ray (the site's z axis).
-        heights = d.site_xpos[sites, 2] + np.maximum(raw, 0) * d.site_xmat[sites, 8]
-        out = rangefinder_metres(raw, heights, self.config.rangefinder_max_m)
+        if self.config.rangefinder_beam_deg > 0:
+            out = self._beam_readings(physics)
+        else:
+            raw = d.sensordata[self._ids["sensor_adr"]]
+            # Hit height = site height + length * z component of the ray (the site's z axis).
+            heights = d.site_xpos[sites, 2] + np.maximum(raw, 0) * d.site_xmat[sites, 8]
+            out = rangefinder_metres(raw, heights, self.config.rangefinder_max_m)
         if noise and self.config.rangefinder_noise_m > 0:
             out = out + self.config.rangefinder_noise_m * self.random.standard_normal(3)
             out = np.clip(out, 0.0, self.config.rangefinder_max_m)
+        return out
+
+    def _beam_readings(self, physics: RCPhysics) -> np.ndarray:
+        """Each sensor's nearest hit over its beam's fan of rays (m), as `rangefinder_metres` reads one ray."""
+        assert self._ids is not None
+        m, d, c = physics.model.ptr, physics.data.ptr, self.config
+        n = c.rangefinder_beam_rays
+        geom = np.zeros(n, dtype=np.int32)
+        dist = np.zeros(n)
+        out = np.empty(len(self._ids["sites"]))
+        for k, site in enumerate(self._ids["sites"]):
+            body = int(m.site_bodyid[site])
+            xmat = d.site_xmat[site].reshape(3, 3)
+            dirs = beam_directions(xmat[:, 2], d.xmat[body].reshape(3, 3)[:, 2], c.rangefinder_beam_deg, n)
+            origin = d.site_xpos[site]
+            # Same exclusion as MuJoCo's rangefinder: the body the sensor sits on.
+            mujoco.mj_multiRay(m, d, origin, dirs.reshape(-1), None, 1, body, geom, dist, None, n, c.rangefinder_max_m)
+            heights = origin[2] + np.maximum(dist, 0) * dirs[:, 2]
+            out[k] = rangefinder_metres(dist, heights, c.rangefinder_max_m).min()
         return out
 
     def domain_observations(self, physics: RCPhysics, agent: int, states: list[CarState]) -> dict[str, np.ndarray]:
