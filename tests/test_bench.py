@@ -116,7 +116,14 @@ def test_physics_bench_sets_each_task_against_raw_mujoco_on_its_own_model():
 def test_vector_bench_sets_two_workers_against_one_env_in_the_same_run():
     out = _bench("vector", timeout=600)
     figures = {f["name"]: f["value"] for f in json.loads(out.stdout)["figures"]}
-    for name in ("one_env_pixels_steps_per_s", "async2_pixels_steps_per_s", "sync2_pixels_steps_per_s"):
+    for name in (
+        "one_env_pixels_steps_per_s",
+        "async2_pixels_steps_per_s",
+        "gymnasium_async2_pixels_steps_per_s",
+        "sync2_pixels_steps_per_s",
+    ):
         assert figures[f"vector.{name}"] > 0, name
     # Two workers share one machine's cores: more than twice one env would mean the bench timed nothing.
     assert 0.2 < figures["vector.async2_speedup"] < 2.2
+    # The free pair's workers end cleanly (a barrier aborted after the last wait broke them).
+    assert "Traceback" not in out.stderr, out.stderr[-2000:]

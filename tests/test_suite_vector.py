@@ -16,6 +16,7 @@ from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
 
 from rc_testbed import suite
 from rc_testbed.suite import gym_adapter
+from rc_testbed.suite.inline_vector import InlineAsyncVectorEnv, merge_infos
 from rc_testbed.suite.wrappers import FlatState, flatten_state, state_layout
 
 LANE_KEEP = "rc_testbed/LaneKeep-v1"
@@ -50,18 +51,28 @@ def assert_same_observations(a, b):
 # ----- starting the workers ---------------------------------------------------------
 
 
-def test_make_vec_without_a_mode_gives_async_envs_with_spawned_workers():
-    envs = gymnasium.make_vec(LANE_KEEP, num_envs=2, task_kwargs=SHORT)
+def test_make_vec_without_a_mode_steps_env_0_here_and_the_rest_in_spawned_workers():
+    envs = gymnasium.make_vec(LANE_KEEP, num_envs=3, task_kwargs=SHORT)
     try:
-        assert isinstance(envs, AsyncVectorEnv)
-        assert envs.context == "spawn"
+        assert isinstance(envs, InlineAsyncVectorEnv) and envs.num_envs == 3
+        assert envs.context == "spawn" and len(envs.processes) == 2
         assert all(isinstance(p, multiprocessing.context.SpawnProcess) for p in envs.processes)
         obs, info = envs.reset(seed=0)
-        assert obs["pose"].shape == (2, 3) and list(info["status"]) == ["running", "running"]
-        obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 2), dtype=np.float32))
-        assert reward.shape == (2,) and terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+        assert obs["pose"].shape == (3, 3) and list(info["status"]) == ["running"] * 3
+        envs.set_attr("probe", [1, 2, 3])  # sub-environment i gets value i, in this process or a worker
+        assert envs.get_attr("probe") == (1, 2, 3)
     finally:
         envs.close()
+    plain = gymnasium.make_vec(LANE_KEEP, num_envs=2, inline=False, task_kwargs=SHORT)
+    try:
+        assert isinstance(plain, AsyncVectorEnv) and len(plain.processes) == 2
+        assert all(isinstance(p, multiprocessing.context.SpawnProcess) for p in plain.processes)
+        obs, info = plain.reset(seed=0)
+        assert obs["pose"].shape == (2, 3) and list(info["status"]) == ["running", "running"]
+        obs, reward, terminated, truncated, info = plain.step(np.zeros((2, 2), dtype=np.float32))
+        assert reward.shape == (2,) and terminated.dtype == np.bool_ and truncated.dtype == np.bool_
+    finally:
+        plain.close()
 
 
 def test_vector_keywords_pass_through_the_vector_entry_point():
@@ -155,6 +166,77 @@ def test_sub_env_i_gets_seed_plus_i_and_runs_repeat_exactly_sync_or_async():
     assert not np.allclose(sync_a[0]["pose"][0], sync_a[0]["pose"][1])
 
 
+def full_trace(envs, seed, batches):
+    """Everything reset and step return, in order."""
+    trace = [envs.reset(seed=seed)]
+    trace += [envs.step(batch) for batch in batches]
+    envs.close()
+    return trace
+
+
+def assert_same_info(a, b, where):
+    assert list(a) == list(b) or set(a) == set(b), where
+    for key in a:
+        if isinstance(a[key], dict):
+            assert_same_info(a[key], b[key], f"{where}/{key}")
+        elif a[key].dtype == object and any(isinstance(v, dict) for v in a[key]):  # final_obs: one dict an env
+            assert len(a[key]) == len(b[key]), f"{where}/{key}"
+            for i, (x, y) in enumerate(zip(a[key], b[key])):
+                assert (x is None) == (y is None), f"{where}/{key}[{i}]"
+                if x is not None:
+                    assert_same_observations([x], [y])
+        else:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{where}/{key}")
+            assert a[key].dtype == b[key].dtype, f"{where}/{key}"
+
+
+@pytest.mark.parametrize("autoreset_mode", ["NextStep", "SameStep"])
+def test_the_inline_vector_env_returns_what_gymnasiums_async_env_returns(autoreset_mode):
+    """Observations, rewards, terminations and infos (values, dtypes, masks), across autoresets."""
+    seed, batches = 7, actions(12, 3, seed=4)
+    kwargs = {"task_kwargs": SHORT, "autoreset_mode": autoreset_mode}
+    inline = full_trace(gymnasium.make_vec(LANE_KEEP, 3, **kwargs), seed, batches)
+    plain = full_trace(gymnasium.make_vec(LANE_KEEP, 3, inline=False, **kwargs), seed, batches)
+    for t, (a, b) in enumerate(zip(inline, plain)):
+        assert len(a) == len(b)
+        assert_same_observations([a[0]], [b[0]])
+        for k in range(1, len(a) - 1):  # rewards, terminated, truncated
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"step {t}, item {k}")
+            assert a[k].dtype == b[k].dtype
+        assert_same_info(a[-1], b[-1], f"step {t}")
+    assert any(step[3].any() for step in inline[1:])  # the 12 steps crossed an episode's end
+
+
+def test_merge_infos_fills_a_key_one_side_lacks_as_gymnasium_does():
+    reference = SyncVectorEnv([lambda: gymnasium.make(LANE_KEEP, task_kwargs=SHORT)] * 3)
+    per_env = [{"a": 1.0, "n": {"x": 2}}, {"b": "late"}, {"a": 3.0, "n": {"x": 4}, "b": "end"}]
+    expected: dict = {}
+    for i, info in enumerate(per_env):
+        expected = reference._add_info(expected, info, i)
+    head = reference._add_info({}, per_env[0], 0)
+    head = {k: (v[:1] if not isinstance(v, dict) else {kk: vv[:1] for kk, vv in v.items()}) for k, v in head.items()}
+    tail: dict = {}
+    for i, info in enumerate(per_env[1:]):
+        tail = reference._add_info(tail, info, i)
+    tail = {k: (v[:2] if not isinstance(v, dict) else {kk: vv[:2] for kk, vv in v.items()}) for k, v in tail.items()}
+    assert_same_info(merge_infos(head, 1, tail, 2), expected, "merged")
+    reference.close()
+
+
+def test_inline_vector_env_refuses_a_wrong_number_of_seeds():
+    envs = gymnasium.make_vec(LANE_KEEP, 2, task_kwargs=SHORT)
+    try:
+        with pytest.raises(ValueError, match="needs 2 seeds"):
+            envs.reset(seed=[1, 2, 3])
+        obs, _ = envs.reset(seed=[5, None])
+        single = gymnasium.make(LANE_KEEP, task_kwargs=SHORT)
+        first, _ = single.reset(seed=5)
+        np.testing.assert_array_equal(obs["pose"][0], first["pose"])
+        single.close()
+    finally:
+        envs.close()
+
+
 # ----- autoreset ----------------------------------------------------------------------
 
 
@@ -196,7 +278,7 @@ def test_the_step_after_an_episode_ends_returns_the_reset_observation(mode):
 @pytest.mark.parametrize("mode", ["vector_entry_point", "sync"])
 def test_pixel_vector_envs_render_one_fisheye_per_sub_env(mode):
     envs = gymnasium.make_vec(LANE_KEEP, 2, vectorization_mode=mode, task_kwargs={"pixels": True})
-    assert isinstance(envs, AsyncVectorEnv if mode == "vector_entry_point" else SyncVectorEnv)
+    assert isinstance(envs, InlineAsyncVectorEnv if mode == "vector_entry_point" else SyncVectorEnv)
     trace = vector_trace(envs, 0, actions(5, 2))
     images = trace[-1]["fisheye"]
     assert images.shape == (2, 160, 160, 3) and images.dtype == np.uint8

@@ -1,18 +1,20 @@
-"""Vector environments: fisheye steps/s of a 2-env async vector env against one env, and a sync one.
+"""Vector environments: fisheye steps/s of a 2-env vector env against one env, and a sync one.
 
 Every env runs lane_keep with the 160 px fisheye. A figure counts env steps: one
 sub-environment advancing one 40 ms control step, so a vector step of 2 envs is 2.
-The async env's workers are spawned (the ids' vector entry point) and render in
-their own processes; the sync env steps both envs in this one. The issue's target
-for async against one env on 2 cores is 1.7x.
+`gymnasium.make_vec(id, 2)` (the ids' vector entry point) steps sub-environment 0 in
+this process and sub-environment 1 in a spawned worker (`InlineAsyncVectorEnv`);
+Gymnasium's own `AsyncVectorEnv` (`inline=False`) is timed beside it, with two
+workers; the sync env steps both envs in this one. The issue's target for the
+vector env against one env on 2 cores is 1.7x.
 
 What parallel workers can buy is bounded by the machine, so the run also measures
 that bound: two independent processes, each stepping its own env with no messages
-between them, timed over the same window ("free pair"). async / free pair is the
+between them, timed over the same window ("free pair"). vector / free pair is the
 vector env's own efficiency; free pair / one env is how far two renders on this
 machine scale at all (memory bandwidth and shared cores decide it, not Gymnasium).
-What the async env costs by itself is timed on envs that return the same
-observations and info at no cost: that much of every async step is serial.
+What each vector env costs by itself is timed on envs that return the same
+observations and info at no cost: that much of every step is serial.
 
 Everything is timed in alternating rounds, since a shared machine drifts; figures
 are medians and the notes give the spread. The speedup's note also says how many
@@ -31,6 +33,7 @@ import gymnasium
 import numpy as np
 
 from rc_testbed.bench import Figure
+from rc_testbed.suite.inline_vector import InlineAsyncVectorEnv
 
 TASK = "rc_testbed/LaneKeep-v1"
 # Long episodes, so the rate is of steps: a car that leaves the track resets, in every env alike.
@@ -129,40 +132,50 @@ def run(quick: bool = False) -> list[Figure]:
     single = _make_one()
     observation, info = single.reset(seed=0)
     costless = functools.partial(_CostlessEnv, single.observation_space, observation, info)
-    overhead_envs = AsyncVectorEnv([costless, costless], context="spawn")
-    overhead_envs.reset(seed=0)
+    overhead_inline = InlineAsyncVectorEnv([costless, costless], context="spawn")
+    overhead_gym = AsyncVectorEnv([costless, costless], context="spawn")
     sync = gymnasium.make_vec(TASK, 2, vectorization_mode="sync", task_kwargs=TASK_KWARGS)
     start = time.perf_counter()
     spawned = gymnasium.make_vec(TASK, 2, task_kwargs=TASK_KWARGS)
-    assert isinstance(spawned, AsyncVectorEnv)  # the ids' vector entry point
+    assert isinstance(spawned, InlineAsyncVectorEnv)  # the ids' vector entry point
     spawned.reset(seed=0)
     startup_s = time.perf_counter() - start
-    rates: dict[str, list[float]] = {"one": [], "async": [], "sync": [], "pair": [], "costless": []}
-    workers = [*spawned.processes, *overhead_envs.processes, *pair]
+    gym_async = gymnasium.make_vec(TASK, 2, inline=False, task_kwargs=TASK_KWARGS)
+    assert isinstance(gym_async, AsyncVectorEnv)
+    names = ("one", "async", "gym_async", "sync", "pair", "costless", "costless_gym")
+    rates: dict[str, list[float]] = {k: [] for k in names}
+    workers = [*spawned.processes, *gym_async.processes, *overhead_inline.processes, *overhead_gym.processes, *pair]
     pids = [os.getpid()] + [p.pid for p in workers if p.pid is not None]
     try:
-        sync.reset(seed=0)
-        _vector_rate(sync, 3)
-        _vector_rate(spawned, 3)
+        for envs in (sync, gym_async, overhead_inline, overhead_gym):
+            envs.reset(seed=0)
+        for envs in (sync, spawned, gym_async):
+            _vector_rate(envs, 3)
         cpu_before, wall_before = _cpu_s(pids), time.perf_counter()
         for _ in range(rounds):
             rates["one"].append(_one_env_rate(single, steps))
             rates["async"].append(_vector_rate(spawned, steps))
+            rates["gym_async"].append(_vector_rate(gym_async, steps))
             rates["sync"].append(_vector_rate(sync, steps))
-            rates["costless"].append(_vector_rate(overhead_envs, 5 * steps))
+            rates["costless"].append(_vector_rate(overhead_inline, 5 * steps))
+            rates["costless_gym"].append(_vector_rate(overhead_gym, 5 * steps))
             barrier.wait(timeout=300)  # the pair is built and waiting: now it runs, and nothing else does
             rates["pair"].append(results.get(timeout=300) + results.get(timeout=300))
         cpu_after, wall_s = _cpu_s(pids), time.perf_counter() - wall_before
         barrier.wait(timeout=300)
+    except BaseException:
+        # Frees a worker of the pair waiting at the barrier. Only on failure: aborting after the
+        # last wait has released everyone can still break it for a worker not yet woken.
+        barrier.abort()
+        raise
     finally:
-        barrier.abort()  # frees a waiting worker of the pair if anything above failed
-        single.close()
-        sync.close()
-        spawned.close()
-        overhead_envs.close()
+        for envs in (single, sync, spawned, gym_async, overhead_inline, overhead_gym):
+            envs.close()
         for process in pair:
             process.join(timeout=60)
-    one, async_, sync_, pair_ = (statistics.median(rates[k]) for k in ("one", "async", "sync", "pair"))
+    one, async_, gym_, sync_, pair_ = (
+        statistics.median(rates[k]) for k in ("one", "async", "gym_async", "sync", "pair")
+    )
     ratios = [a / o for a, o in zip(rates["async"], rates["one"])]
     others = "other processes' CPU use unknown"
     if cpu_before is not None and cpu_after is not None:
@@ -176,8 +189,15 @@ def run(quick: bool = False) -> list[Figure]:
             "vector.async2_pixels_steps_per_s",
             async_,
             "steps/s",
-            f"2 spawned workers; {async_ / one:.2f}x one env, {async_ / pair_:.2f} of the free pair; "
-            f"{_spread(rates['async'])}",
+            f"make_vec's default: env 0 here, env 1 in a spawned worker; {async_ / one:.2f}x one env, "
+            f"{async_ / pair_:.2f} of the free pair; {_spread(rates['async'])}",
+        ),
+        Figure(
+            "vector.gymnasium_async2_pixels_steps_per_s",
+            gym_,
+            "steps/s",
+            f"Gymnasium's AsyncVectorEnv (inline=False), 2 spawned workers; {gym_ / one:.2f}x one env; "
+            f"{_spread(rates['gym_async'])}",
         ),
         Figure(
             "vector.sync2_pixels_steps_per_s",
@@ -196,15 +216,16 @@ def run(quick: bool = False) -> list[Figure]:
             "vector.async2_speedup",
             statistics.median(ratios),
             "x",
-            f"async 2 envs / one env, per round {min(ratios):.2f}-{max(ratios):.2f} (target >= 1.7 on 2 cores); "
+            f"vector env of 2 / one env, per round {min(ratios):.2f}-{max(ratios):.2f} (target >= 1.7 on 2 cores); "
             f"{os.cpu_count()} cores, {others}",
         ),
         Figure(
             "vector.async2_overhead_ms_per_step",
             1000 * 2 / statistics.median(rates["costless"]),
             "ms",
-            "one step of the 2-env async env over envs that cost nothing (same observations and info): "
-            "the serial part of every async step",
+            "one step of the 2-env vector env over envs that cost nothing (same observations and info): "
+            f"the serial part of every step (Gymnasium's AsyncVectorEnv: "
+            f"{1000 * 2 / statistics.median(rates['costless_gym']):.2f} ms)",
         ),
-        Figure("vector.async2_startup_s", startup_s, "s", "make_vec and the first reset: two spawned interpreters"),
+        Figure("vector.async2_startup_s", startup_s, "s", "make_vec and the first reset: one spawned interpreter"),
     ]

@@ -19,18 +19,22 @@ names keeps only those. SB3's `check_env` passes on it, pixels on and off.
 
 Vector environments
 
-    envs = gymnasium.make_vec("rc_testbed/LaneKeep-v1", num_envs=2)   # async, spawned workers
+    envs = gymnasium.make_vec("rc_testbed/LaneKeep-v1", num_envs=2)   # env 0 here, the rest in spawned workers
+    envs = gymnasium.make_vec("rc_testbed/LaneKeep-v1", num_envs=2, inline=False)  # Gymnasium's AsyncVectorEnv
     envs = gymnasium.make_vec("rc_testbed/LaneKeep-v1", num_envs=2, vectorization_mode="async",
                               vector_kwargs={"context": "spawn"})     # the same through Gymnasium's own path
     envs = gymnasium.make_vec("rc_testbed/LaneKeep-v1", num_envs=2, vectorization_mode="sync")
 
 Environment keywords (`task_kwargs={"pixels": True}`, `flat_state=True`) go to
 every sub-environment in each form. Without `vectorization_mode` the ids' vector
-entry point (`make_vector_env`) builds an `AsyncVectorEnv` whose workers are
+entry point (`make_vector_env`) builds an `InlineAsyncVectorEnv`: sub-environment 0
+steps in this process while the others step in an `AsyncVectorEnv`'s workers, so
+2 envs need one worker and no core waits out Gymnasium's bookkeeping (same results,
+tests/test_suite_vector.py; `inline=False` for a plain `AsyncVectorEnv`). Workers are
 *spawned*: each starts its own interpreter, EGL display and GL context, which a
 forked worker would instead copy from its parent (dm_control opens the EGL display
 when it is imported; Mesa's llvmpipe survives that, GPU drivers need not). There
-`context`, `autoreset_mode` and `shared_memory` are plain keywords (Gymnasium
+`context`, `autoreset_mode`, `shared_memory` and `inline` are plain keywords (Gymnasium
 takes no `wrappers` or `vector_kwargs` on that path: use the explicit modes for
 those). With `vectorization_mode="async"` Gymnasium uses Python's default start
 method (fork on Linux before Python 3.14) unless `vector_kwargs={"context":
@@ -70,6 +74,7 @@ from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 
 from rc_testbed import suite
+from rc_testbed.suite.inline_vector import InlineAsyncVectorEnv
 from rc_testbed.suite.wrappers import FlatState
 
 if TYPE_CHECKING:
@@ -208,15 +213,24 @@ def make_vector_env(
     context: str | None = "spawn",
     autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
     shared_memory: bool = True,
+    inline: bool = True,
     **env_kwargs,
-) -> AsyncVectorEnv:
-    """The ids' vector entry point (`gymnasium.make_vec(id, num_envs)`): `num_envs` spawned workers.
+) -> AsyncVectorEnv | InlineAsyncVectorEnv:
+    """The ids' vector entry point (`gymnasium.make_vec(id, num_envs)`).
 
-    `env_kwargs` (task_kwargs, flat_state, ...) go to every sub-environment; `context`
-    is the multiprocessing start method (spawn: see the module docstring).
+    With `inline` (the default, num_envs >= 2) sub-environment 0 steps in this process while
+    num_envs - 1 spawned workers step the others (`InlineAsyncVectorEnv`: no core idles
+    while the workers step); `inline=False` gives Gymnasium's `AsyncVectorEnv` with
+    num_envs workers. Both return the same results. `env_kwargs` (task_kwargs,
+    flat_state, ...) go to every sub-environment; `context` is the workers' start
+    method (spawn: see the module docstring).
     """
     # The "module:id" form imports this module, and so registers the ids, in each fresh worker.
     make_one = functools.partial(gymnasium.make, f"{__name__}:{env_id(domain, task)}", **env_kwargs)
+    if inline and num_envs >= 2:
+        return InlineAsyncVectorEnv(
+            [make_one] * num_envs, context=context, autoreset_mode=autoreset_mode, shared_memory=shared_memory
+        )
     return AsyncVectorEnv(
         [make_one] * num_envs, context=context, autoreset_mode=autoreset_mode, shared_memory=shared_memory
     )
