@@ -237,6 +237,18 @@ def test_inline_vector_env_refuses_a_wrong_number_of_seeds():
         envs.close()
 
 
+def test_a_bad_action_raises_the_tasks_error_and_close_still_returns():
+    envs = gymnasium.make_vec(LANE_KEEP, 2, task_kwargs=SHORT)
+    envs.reset(seed=0)
+    try:
+        # Env 0 fails here while env 1's step is pending in its worker: the error is the task's own.
+        with pytest.raises(ValueError, match="action must have shape"):
+            envs.step(np.zeros((2, 3), dtype=np.float32))
+    finally:
+        envs.close()
+    assert envs.closed
+
+
 # ----- autoreset ----------------------------------------------------------------------
 
 

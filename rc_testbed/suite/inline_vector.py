@@ -171,7 +171,15 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
         n_remote = self.num_envs - 1
         local_actions, remote_actions = split_batch(self.single_action_space, actions, 1)
         self.remote.step_async(remote_actions)  # the workers step while this process steps env 0
-        obs_l, rew_l, term_l, trunc_l, info_l = self.local.step(local_actions)
+        try:
+            obs_l, rew_l, term_l, trunc_l, info_l = self.local.step(local_actions)
+        except BaseException:
+            # Collect the workers' step, so the error raised is this one and not a later "pending call".
+            try:
+                self.remote.step_wait()
+            except Exception:  # noqa: S110  a worker's own error: Gymnasium has logged it and shut that worker
+                pass
+            raise
         obs_r, rew_r, term_r, trunc_r, info_r = self.remote.step_wait()
         return (
             join_batches(self.single_observation_space, obs_l, 1, obs_r, n_remote),
