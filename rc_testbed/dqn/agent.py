@@ -22,6 +22,7 @@ from rc_testbed.config import from_dict
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
 from rc_testbed.dqn.env import state_dim
 from rc_testbed.dqn.network import QNetwork
+from rc_testbed.dqn.recurrent import RecurrentQNetwork, sequence_targets
 from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
 from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
 
@@ -59,6 +60,13 @@ class DQNConfig:
     # Fraction of exploring steps that take the hand rule's action instead of a uniform one: data that
     # survives long enough to show late crashes (as DQfD-style demonstrations do); greedy steps are the agent's.
     rule_exploration: float = 0.0
+    # GRU size of a recurrent Q-network (0: the MLP). It carries a memory between decisions and
+    # trains on stored episodes: windows of burn_in decisions that only warm it up, then
+    # sequence_length decisions with a loss, sequences_per_batch windows an update (recurrent.py).
+    recurrent: int = 0
+    sequence_length: int = 16
+    burn_in: int = 8
+    sequences_per_batch: int = 16
     huber_delta: float = 1.0
     grad_clip: float = 10.0
     epsilon_start: float = 1.0
@@ -94,6 +102,10 @@ class DQNConfig:
             raise ValueError(f"n_step and history must be >= 1, got {self.n_step} and {self.history}")
         if not 0 <= self.rule_exploration <= 1:
             raise ValueError(f"rule_exploration must be in [0, 1], got {self.rule_exploration}")
+        if self.recurrent < 0 or self.sequence_length < 1 or self.burn_in < 0 or self.sequences_per_batch < 1:
+            raise ValueError("need recurrent >= 0, sequence_length >= 1, burn_in >= 0 and sequences_per_batch >= 1")
+        if self.recurrent and (self.mirror or self.dropout > 0):
+            raise ValueError("a recurrent Q-network (recurrent > 0) trains without mirror and dropout")
         if self.lr_end is not None and not 0 < self.lr_end <= self.lr:
             raise ValueError(f"lr_end must be in (0, lr], got {self.lr_end}")
 
@@ -121,6 +133,7 @@ LEGACY_DEFAULTS = {
     "rule_exploration": 0.0,
     "action_repeat": 1,
     "rates_per_step": False,
+    "recurrent": 0,
 }
 
 
@@ -172,7 +185,8 @@ def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) ->
 class GreedyPolicy:
     """A trained agent's greedy policy, with the action set and state history it was trained with.
 
-    `run_episode` reads `actions`, `history` and `last_action` from it; the agent itself stays stateless.
+    `run_episode` reads `actions`, `history` and `last_action` from it; the agent itself stays
+    stateless, and a recurrent agent's memory lives here, reset by `begin_episode`.
     """
 
     def __init__(self, agent: DQNAgent):
@@ -183,9 +197,19 @@ class GreedyPolicy:
         self.action_repeat = agent.config.action_repeat
         self.rate_steps = rate_steps(agent.config)
         self.task_kwargs = dict(agent.config.task_kwargs)
+        self._memory: torch.Tensor | None = None  # a recurrent agent's GRU state in this episode
+
+    def begin_episode(self) -> None:
+        """A recurrent agent forgets the last episode (run_episode calls this first)."""
+        self._memory = None
 
     def __call__(self, state) -> int:
-        return self.agent.greedy(state)
+        if not self.agent.config.recurrent:
+            return self.agent.greedy(state)
+        if self._memory is None:
+            self._memory = self.agent.initial_memory(1)
+        action, self._memory = self.agent.act_recurrent(np.atleast_2d(state), self._memory, 0.0, None)
+        return int(action[0])
 
 
 class DQNAgent:
@@ -195,8 +219,14 @@ class DQNAgent:
         self.config = config
         torch.manual_seed(config.seed)
         dim = state_dim(config.history, config.last_action)
-        self.online = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
-        self.target = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
+        self.online: torch.nn.Module
+        self.target: torch.nn.Module
+        if config.recurrent:
+            self.online = RecurrentQNetwork(dim, N_ACTIONS, config.hidden, config.recurrent)
+            self.target = RecurrentQNetwork(dim, N_ACTIONS, config.hidden, config.recurrent)
+        else:
+            self.online = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
+            self.target = QNetwork(dim, N_ACTIONS, config.hidden, config.dropout)
         self.target.load_state_dict(self.online.state_dict())
         self.target.eval()
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
@@ -226,8 +256,34 @@ class DQNAgent:
     def greedy(self, state: np.ndarray) -> int:
         return int(self.q_values(state)[0].argmax())
 
+    def initial_memory(self, n: int) -> torch.Tensor:
+        """A recurrent network's memory at the start of n episodes: zeros (1, n, recurrent)."""
+        return torch.zeros(1, n, self.config.recurrent)
+
+    @torch.no_grad()
+    def act_recurrent(
+        self,
+        states: np.ndarray,
+        memory: torch.Tensor,
+        epsilon: float,
+        rng: np.random.Generator | None,
+        exploratory: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, torch.Tensor]:
+        """Epsilon-greedy actions of the recurrent network for (n, state_dim) states, one decision
+        each, and its new (1, n, recurrent) memory (the memory advances whatever is explored)."""
+        q, memory = self.online(torch.as_tensor(states, dtype=torch.float32)[:, None, :], memory)
+        greedy = q[:, 0].argmax(dim=1).numpy()
+        if epsilon <= 0 or rng is None:
+            return greedy, memory
+        explore = rng.random(len(greedy)) < epsilon
+        if exploratory is None:
+            exploratory = rng.integers(0, N_ACTIONS, len(greedy))
+        return np.where(explore, exploratory, greedy), memory
+
     def update(self, batch: dict[str, np.ndarray]) -> float:
         """One gradient step on the Huber TD loss; syncs the target net as configured. Returns the loss."""
+        if "mask" in batch:
+            return self._update_sequences(batch)
         c = self.config
         s = torch.as_tensor(batch["states"])
         a = torch.as_tensor(batch["actions"])
@@ -239,10 +295,26 @@ class DQNAgent:
         with torch.no_grad():
             next_online = self.online(s2) if c.double_dqn else None
             target = td_targets(r, done, self.target(s2), decision_gamma(c), next_online, steps)
-        loss = F.huber_loss(q, target, delta=c.huber_delta)
+        return self._descend(F.huber_loss(q, target, delta=c.huber_delta))
+
+    def _update_sequences(self, batch: dict[str, np.ndarray]) -> float:
+        """The recurrent network's step: both networks over each window from a zero memory, the
+        loss on the decisions after the burn-in (recurrent.EpisodeReplay.sample's `mask`)."""
+        c = self.config
+        b = {key: torch.as_tensor(value) for key, value in batch.items()}
+        q_all, _ = self.online(b["states"])  # (B, W, A)
+        q = q_all.gather(2, b["actions"][..., None]).squeeze(2)  # (B, W)
+        with torch.no_grad():
+            target_q, _ = self.target(b["states"])
+            target = sequence_targets(target_q, q_all.detach() if c.double_dqn else None, b, decision_gamma(c))
+        mask = b["mask"]
+        return self._descend(F.huber_loss(q[mask], target[mask], delta=c.huber_delta))
+
+    def _descend(self, loss: torch.Tensor) -> float:
+        """One clipped Adam step on `loss`, then the target sync; returns the loss."""
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.online.parameters(), c.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip)
         self.optimizer.step()
         self.updates += 1
         self.sync_target()

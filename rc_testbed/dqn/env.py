@@ -240,6 +240,8 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
     `on_step(env)`, if given, is called before every control step (play uses it to record video frames).
     """
     actions = getattr(policy, "actions", actions)
+    if hasattr(policy, "begin_episode"):
+        policy.begin_episode()  # a recurrent agent starts from an empty memory
     if hasattr(policy, "bind"):
         policy.bind(env)  # a privileged reference reads the arena's true state (dqn/privileged.py)
     if hasattr(policy, "reseed"):

@@ -30,6 +30,7 @@ from rc_testbed.dqn.actions import N_ACTIONS
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at, rate_steps
 from rc_testbed.dqn.baselines import Score, rule_action
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
+from rc_testbed.dqn.recurrent import EpisodeBuilder, EpisodeReplay
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
@@ -105,13 +106,21 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     )
     windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
-    buffer = ReplayBuffer(config.buffer_capacity, state_dim(config.history, config.last_action))
+    dim = state_dim(config.history, config.last_action)
+    # A recurrent agent learns from whole episodes (recurrent.py), the MLP from n-step transitions.
+    buffer: ReplayBuffer | EpisodeReplay = (
+        EpisodeReplay(config.buffer_capacity, dim, config.n_step, decision_gamma(config))
+        if config.recurrent
+        else ReplayBuffer(config.buffer_capacity, dim)
+    )
     loss_log = _Csv(out / "loss.csv", ["frame", "updates", "epsilon", "loss"])
     episode_log = _Csv(out / "episodes.csv", ["episode", "frame", "distance_m", "steps", "status", "return"])
     eval_log = _Csv(out / "eval.csv", ["frame", "median_distance_m", "mean_distance_m", "crash_fraction"])
     eval_episode_log = _Csv(out / "eval_episodes.csv", ["frame", "seed", "distance_m", "time_s"])
 
     states = envs.reset()
+    running = EpisodeBuilder(states) if config.recurrent else None
+    memory = agent.initial_memory(config.n_envs) if config.recurrent else None
     frame, episodes, update_debt = 0, 0, 0.0
     losses: list[float] = []
     best = 0.0
@@ -122,15 +131,30 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     try:
         while frame < config.frames:
             epsilon = epsilon_at(frame, config)
-            actions = agent.act(states, epsilon, rng, _exploratory_actions(states, config, rng))
+            exploratory = _exploratory_actions(states, config, rng)
+            if memory is not None:
+                actions, memory = agent.act_recurrent(states, memory, epsilon, rng, exploratory)
+            else:
+                actions = agent.act(states, epsilon, rng, exploratory)
             t0 = time.perf_counter()
             new_states, next_states, rewards, terminals, finished = envs.step(actions)
             env_time += time.perf_counter() - t0
             for i in range(envs.n_envs):
-                for transition in windows.add(
-                    i, states[i], actions[i], rewards[i], next_states[i], terminals[i], bool(envs.ended[i])
-                ):
-                    buffer.add(*transition)
+                ended = bool(envs.ended[i])
+                if running is not None and isinstance(buffer, EpisodeReplay):
+                    episode = running.add(
+                        i, actions[i], rewards[i], next_states[i], ended, bool(terminals[i]), new_states[i]
+                    )
+                    if episode is not None:
+                        buffer.add_episode(*episode)
+                else:
+                    assert isinstance(buffer, ReplayBuffer)
+                    for transition in windows.add(
+                        i, states[i], actions[i], rewards[i], next_states[i], terminals[i], ended
+                    ):
+                        buffer.add(*transition)
+            if memory is not None and envs.ended.any():
+                memory[:, envs.ended] = 0.0  # a copy that reset starts its new episode from an empty memory
             states = new_states
             frame += int(envs.control_steps.sum())
             for result in finished:
@@ -144,8 +168,12 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                 agent.set_lr(lr_at(frame, config))
                 while update_debt >= 1:
                     update_debt -= 1
-                    batch = buffer.sample(config.batch_size, rng)
-                    losses.append(agent.update(mirror_half(batch, rng, config.last_action) if config.mirror else batch))
+                    if isinstance(buffer, EpisodeReplay):
+                        batch = buffer.sample(config.sequences_per_batch, config.sequence_length, config.burn_in, rng)
+                    else:
+                        batch = buffer.sample(config.batch_size, rng)
+                        batch = mirror_half(batch, rng, config.last_action) if config.mirror else batch
+                    losses.append(agent.update(batch))
                     if len(losses) == config.loss_window:
                         loss_log.row(frame, agent.updates, f"{epsilon:.4f}", f"{np.mean(losses):.6f}")
                         losses.clear()
