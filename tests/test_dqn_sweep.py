@@ -157,3 +157,52 @@ def test_the_curve_matches_evaluations_that_land_past_their_frame(tmp_path):
     assert frames and all(f % 100 for f in frames)  # not on the multiples themselves
     curve = json.loads((tmp_path / "curve.json").read_text())
     assert [p["frame"] for p in curve["points"]] == [100, 200]
+
+
+def _untrained_checkpoint(path, task_kwargs):
+    from rc_testbed.dqn import DQNAgent
+
+    DQNAgent(DQNConfig(hidden=(8,), task_kwargs=task_kwargs)).save(path, 0)
+    return str(path)
+
+
+def test_compare_drives_every_policy_in_the_arena_its_checkpoints_were_trained_in(tmp_path, capsys):
+    from rc_testbed.dqn.baselines import rule_action
+    from rc_testbed.dqn.report import score_runs
+
+    beams = {"survival_bonus": 0.0, "rangefinder_beam_deg": 30.0}
+    policy = _untrained_checkpoint(tmp_path / "beams.pt", beams)
+    out = tmp_path / "c.json"
+    argv = ["dqn", "compare", "--policy", policy, "--episodes", "2", "--time-limit", "2", "--json", str(out)]
+    assert main(argv) == 0
+    results = json.loads(out.read_text())
+    assert results["settings"]["task_kwargs"] == beams and "rangefinder_beam_deg" in capsys.readouterr().out
+    # The rule was scored on the same beams: what it drives there, not on the thin rays.
+    on_beams = score_runs({"rule": [rule_action]}, range(20_000, 20_002), beams, 2.0)["rule"][0]
+    assert results["rule"]["episodes"][0]["distance_m"] == on_beams["distance_m"]
+    thin = score_runs({"rule": [rule_action]}, range(20_000, 20_002), {"survival_bonus": 0.0}, 2.0)["rule"][0]
+    assert thin["distance_m"] != on_beams["distance_m"]  # so the check above tells the arenas apart
+    # --arena drives them all somewhere else (a policy trained on thin rays, tried on beams, and back).
+    assert main([*argv, "--arena", '{"rangefinder_beam_deg": 0.0}']) == 0
+    assert json.loads(out.read_text())["settings"]["task_kwargs"] == {"rangefinder_beam_deg": 0.0}
+
+
+def test_compare_refuses_checkpoints_of_different_arenas_and_bad_arena_json(tmp_path, capsys):
+    thin = _untrained_checkpoint(tmp_path / "thin.pt", {"survival_bonus": 0.0})
+    beams = _untrained_checkpoint(tmp_path / "beams.pt", {"survival_bonus": 0.0, "rangefinder_beam_deg": 30.0})
+    _refused(capsys, ["dqn", "compare", "--policy", thin, beams, "--episodes", "1"], "different arenas")
+    _refused(capsys, ["dqn", "compare", "--arena", "[1]", "--episodes", "1"], "--arena", "JSON object")
+    _refused(capsys, ["dqn", "compare", "--arena", '{"bogus": 1}', "--episodes", "1"], "--arena")
+    _refused(capsys, ["dqn", "play", "--policy", "rule", "--arena", '{"rangefinder_beam_deg": 120}'], "--arena")
+
+
+def test_play_drives_in_the_arena_it_is_given(capsys):
+    from rc_testbed.dqn.baselines import rule_action
+    from rc_testbed.dqn.report import score_runs
+
+    beams = {"rangefinder_beam_deg": 30.0}
+    argv = ["dqn", "play", "--policy", "rule", "--episodes", "1", "--time-limit", "3", "--arena", json.dumps(beams)]
+    assert main(argv) == 0
+    printed = float(capsys.readouterr().out.split(":")[1].split("m")[0])
+    expected = score_runs({"rule": [rule_action]}, [20_000], beams, 3.0)["rule"][0]["distance_m"][0]
+    assert printed == pytest.approx(expected, abs=0.01)

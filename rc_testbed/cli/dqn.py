@@ -6,6 +6,11 @@ import json
 
 from rc_testbed.cli import validate
 
+ARENA_HELP = (
+    "arena/obstacle_avoid keywords every policy drives in, e.g. '{\"rangefinder_beam_deg\": 30}' "
+    "(default: the ones the checkpoints were trained in, the task's defaults for 'rule' and 'random')"
+)
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -34,6 +39,7 @@ def register(subparsers) -> None:
     pl.add_argument("--camera", default="overhead", choices=["overhead", "chase"])
     pl.add_argument("--size", type=int, default=320, help="video side (px)")
     pl.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode")
+    pl.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
     pl.set_defaults(func=_play)
 
     c = sub.add_parser("compare", help="distance before a crash: DQN vs random vs rule, same seeds, IQM with CIs")
@@ -51,6 +57,7 @@ def register(subparsers) -> None:
         help="also score a planner that sees every obstacle's true state (a ceiling for these actions; "
         "about 4 ms a step)",
     )
+    c.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
     c.add_argument("--json", help="also write the scores (IQMs, CIs, per-episode records) here")
     c.add_argument("--markdown", help="also write the results table (markdown) here")
     c.set_defaults(func=_compare)
@@ -137,6 +144,7 @@ def _play(args) -> int:
         camera=args.camera,
         size=args.size,
         time_limit_s=args.time_limit,
+        task_kwargs=_arena_option(args.arena),
     )
     for r in results:
         print(f"seed {r.seed}: {r.distance_m:7.2f} m in {r.steps * CONTROL_TIMESTEP_S:5.1f} s, {r.status}")
@@ -156,9 +164,12 @@ def _compare(args) -> int:
     from rc_testbed.dqn.play import load_policy
     from rc_testbed.dqn.report import build_results, markdown_table, score_runs
 
+    arena = _arena_option(args.arena)
     runs: dict = {}
     if args.policy:
         runs["dqn"] = [load_policy(spec) for spec in args.policy]
+    if arena is None:
+        arena = _common_arena(args.policy or [], runs.get("dqn", []))
     runs["random"] = [RandomPolicy()]
     runs["rule"] = [rule_action]
     labels = {"dqn": list(args.policy or []), "random": ["random"], "rule": ["rule"]}
@@ -168,10 +179,16 @@ def _compare(args) -> int:
         runs["privileged"] = [PrivilegedPlanner()]
         labels["privileged"] = ["privileged planner (true obstacle states)"]
     seeds = range(args.seed, args.seed + args.episodes)
-    rows = score_runs(runs, seeds, time_limit_s=args.time_limit)
+    rows = score_runs(runs, seeds, task_kwargs=arena, time_limit_s=args.time_limit)
     results = build_results(rows, labels)
-    results["settings"] = {"heldout_seeds": [seeds.start, seeds.stop - 1], "time_limit_s": args.time_limit}
+    results["settings"] = {
+        "heldout_seeds": [seeds.start, seeds.stop - 1],
+        "time_limit_s": args.time_limit,
+        "task_kwargs": arena,
+    }
     header = f"arena/obstacle_avoid, seeds {args.seed}..{args.seed + args.episodes - 1}, {args.time_limit:g} s limit"
+    if arena:
+        header += f", arena {json.dumps(arena, sort_keys=True)}"
     table = markdown_table(results, header)
     print(table)
     if args.json:
@@ -264,6 +281,41 @@ def _parse_set(items: list[str]) -> dict:
                 f"--set {item!r}: {value!r} is not JSON (a number, true/false, null, or a quoted string)"
             ) from None
     return extra
+
+
+def _arena_option(text: str | None) -> dict | None:
+    """`--arena JSON` as task keywords (None when not given); one-line errors."""
+    from rc_testbed.errors import ArgumentError
+
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, dict):
+        raise ArgumentError(f"--arena {text!r}: give a JSON object, e.g. '{{\"rangefinder_beam_deg\": 30}}'")
+    from rc_testbed.dqn.env import make_env
+
+    try:
+        make_env(0, value).close()  # unknown keywords and bad values fail here, in one line
+    except (TypeError, ValueError) as err:
+        raise ArgumentError(f"--arena: {err}") from None
+    return value
+
+
+def _common_arena(specs: list[str], policies: list) -> dict | None:
+    """The arena keywords the checkpoints were trained in; one-line error when they differ."""
+    from rc_testbed.errors import ArgumentError
+
+    arenas = [policy.task_kwargs for policy in policies]
+    if any(arena != arenas[0] for arena in arenas):
+        differ = ", ".join(f"{spec}: {json.dumps(a, sort_keys=True)}" for spec, a in zip(specs, arenas))
+        raise ArgumentError(
+            f"--policy: the checkpoints were trained in different arenas ({differ}); "
+            "compare them separately or give --arena to drive all in one"
+        )
+    return arenas[0] if arenas else None
 
 
 def _check_episodes(args) -> None:

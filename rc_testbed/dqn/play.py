@@ -34,9 +34,14 @@ def play(
     size: int = 320,
     time_limit_s: float = 30.0,
     fps: int = 25,
+    task_kwargs: dict | None = None,
 ) -> list[EpisodeResult]:
-    """Run `episodes` greedy episodes from seeds seed, seed+1, ...; write an mp4 when `video` is given."""
-    task_kwargs = {**getattr(policy, "task_kwargs", {}), "time_limit_s": time_limit_s}
+    """Run `episodes` greedy episodes from seeds seed, seed+1, ...; write an mp4 when `video` is given.
+
+    The arena is `task_kwargs`, or by default the one a trained policy was trained in.
+    """
+    arena = task_kwargs if task_kwargs is not None else getattr(policy, "task_kwargs", {})
+    task_kwargs = {**arena, "time_limit_s": time_limit_s}
     env = make_env(0, task_kwargs)
     physics = env.physics
     renderer = writer = None
