@@ -191,6 +191,9 @@ def test_compare_refuses_checkpoints_of_different_arenas_and_bad_arena_json(tmp_
     thin = _untrained_checkpoint(tmp_path / "thin.pt", {"survival_bonus": 0.0})
     beams = _untrained_checkpoint(tmp_path / "beams.pt", {"survival_bonus": 0.0, "rangefinder_beam_deg": 30.0})
     _refused(capsys, ["dqn", "compare", "--policy", thin, beams, "--episodes", "1"], "different arenas")
+    # Keywords scoring sets itself (time limit, crash rule) or that only weigh the reward do not count.
+    other = _untrained_checkpoint(tmp_path / "other.pt", {"survival_bonus": 0.05, "time_limit_s": 20.0})
+    assert main(["dqn", "compare", "--policy", thin, other, "--episodes", "1", "--time-limit", "1"]) == 0
     _refused(capsys, ["dqn", "compare", "--arena", "[1]", "--episodes", "1"], "--arena", "JSON object")
     _refused(capsys, ["dqn", "compare", "--arena", '{"bogus": 1}', "--episodes", "1"], "--arena")
     _refused(capsys, ["dqn", "play", "--policy", "rule", "--arena", '{"rangefinder_beam_deg": 120}'], "--arena")

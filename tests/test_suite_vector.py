@@ -249,6 +249,60 @@ def test_a_bad_action_raises_the_tasks_error_and_close_still_returns():
     assert envs.closed
 
 
+def test_reset_masks_reset_only_their_envs_as_gymnasiums_async_env_does():
+    """Masks whose True entries fall in one half only (the worker half or env 0) included."""
+    batches = actions(3, 3, seed=9)
+    kwargs = {"task_kwargs": {"time_limit_s": 10.0}, "autoreset_mode": "Disabled"}
+    inline = gymnasium.make_vec(LANE_KEEP, 3, **kwargs)
+    plain = gymnasium.make_vec(LANE_KEEP, 3, inline=False, **kwargs)
+    try:
+        for envs in (inline, plain):
+            envs.reset(seed=3)
+            for batch in batches:
+                envs.step(batch)
+        for mask in ([True, False, False], [False, True, True], [False, False, True]):
+            options = {"reset_mask": np.array(mask)}
+            a, b = inline.reset(options=options), plain.reset(options=options)
+            assert_same_observations([a[0]], [b[0]])
+            assert_same_info(a[1], b[1], f"mask {mask}")
+        with pytest.raises(ValueError, match="at least one True"):
+            inline.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
+    finally:
+        inline.close()
+        plain.close()
+
+
+def test_a_failing_reset_of_env_0_leaves_the_workers_ready():
+    envs = gymnasium.make_vec(LANE_KEEP, 2, task_kwargs=SHORT)
+    try:
+        with pytest.raises(Exception, match="greater or equal to zero"):
+            envs.reset(seed=[-1, 5])  # env 0 fails here while the worker resets env 1
+        obs, _ = envs.reset(seed=[0, 1])  # and the worker's reset was collected: no "pending call"
+        assert obs["pose"].shape == (2, 3)
+    finally:
+        envs.close()
+
+
+def test_close_passes_terminate_to_the_workers():
+    envs = gymnasium.make_vec(LANE_KEEP, 2, task_kwargs=SHORT)
+    envs.reset(seed=0)
+    workers = list(envs.processes)
+    envs.close(terminate=True)
+    for process in workers:
+        process.join(timeout=30)
+        assert not process.is_alive()
+
+
+def test_merged_info_arrays_take_the_first_envs_dtype_as_gymnasium_does():
+    reference = SyncVectorEnv([lambda: gymnasium.make(LANE_KEEP, task_kwargs=SHORT)] * 2)
+    expected = reference._add_info(reference._add_info({}, {"x": 1}, 0), {"x": 1.5}, 1)
+    merged = merge_infos(
+        {"x": np.array([1]), "_x": np.array([True])}, 1, {"x": np.array([1.5]), "_x": np.array([True])}, 1
+    )
+    assert_same_info(merged, expected, "merged")
+    reference.close()
+
+
 # ----- autoreset ----------------------------------------------------------------------
 
 

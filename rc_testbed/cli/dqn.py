@@ -304,12 +304,17 @@ def _arena_option(text: str | None) -> dict | None:
     return value
 
 
+SCORING_SETS = ("time_limit_s", "end_on_crash", "survival_bonus", "distance_per_m", "crash_penalty")
+
+
 def _common_arena(specs: list[str], policies: list) -> dict | None:
     """The arena keywords the checkpoints were trained in; one-line error when they differ."""
     from rc_testbed.errors import ArgumentError
 
     arenas = [policy.task_kwargs for policy in policies]
-    if any(arena != arenas[0] for arena in arenas):
+    # Scoring sets its own time limit and crash rule, and the reward weights do not move the car.
+    driven = [{k: v for k, v in arena.items() if k not in SCORING_SETS} for arena in arenas]
+    if any(arena != driven[0] for arena in driven):
         differ = ", ".join(f"{spec}: {json.dumps(a, sort_keys=True)}" for spec, a in zip(specs, arenas))
         raise ArgumentError(
             f"--policy: the checkpoints were trained in different arenas ({differ}); "

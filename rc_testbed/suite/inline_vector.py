@@ -84,9 +84,13 @@ def merge_infos(head: dict, n_head: int, tail: dict, n_tail: int) -> dict:
             if a is None:
                 assert b is not None  # the key came from one side
                 a = _filled(b, n_head)
-            elif b is None:
-                b = _filled(a, n_tail)
-            out[key] = np.concatenate([a, b])
+                dtype = b.dtype
+            else:
+                # Gymnasium types the batch by the first env that has the key (later values are cast).
+                dtype = a.dtype
+                if b is None:
+                    b = _filled(a, n_tail)
+            out[key] = np.concatenate([a, b.astype(dtype, copy=False)])
         mask_a = head.get(f"_{key}", np.zeros(n_head, dtype=np.bool_))
         mask_b = tail.get(f"_{key}", np.zeros(n_tail, dtype=np.bool_))
         out[f"_{key}"] = np.concatenate([mask_a, mask_b])
@@ -155,17 +159,57 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
                 raise ValueError(
                     f"reset(seed=[...]) needs {self.num_envs} seeds, one a sub-environment, got {len(seeds)}"
                 )
-        local_options = remote_options = options
-        if options is not None and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"])
-            local_options, remote_options = {**options, "reset_mask": mask[:1]}, {**options, "reset_mask": mask[1:]}
-        self.remote.reset_async(seed=seeds[1:], options=remote_options)
-        obs_local, info_local = self.local.reset(seed=seeds[:1], options=local_options)
-        obs_remote, info_remote = self.remote.reset_wait()
+        mask = self._reset_mask(options)
+        if mask is None:
+            local_options = remote_options = options
+            reset_local = reset_remote = True
+        else:
+            # Each half resets only if its part of the mask has a True (Gymnasium refuses an all-False
+            # mask); a half left alone returns its current observations and an empty info.
+            local_options = {**(options or {}), "reset_mask": mask[:1]}
+            remote_options = {**(options or {}), "reset_mask": mask[1:]}
+            reset_local, reset_remote = bool(mask[0]), bool(mask[1:].any())
+        if reset_remote:
+            self.remote.reset_async(seed=seeds[1:], options=remote_options)
+        try:
+            if reset_local:
+                obs_local, info_local = self.local.reset(seed=seeds[:1], options=local_options)
+            else:
+                obs_local, info_local = self.local._observations, {}
+        except BaseException:
+            if reset_remote:
+                self._collect_after_error(self.remote.reset_wait)
+            raise
+        if reset_remote:
+            obs_remote, info_remote = self.remote.reset_wait()
+        else:
+            obs_remote, info_remote = self.remote.observations, {}
         space = self.single_observation_space
         return join_batches(space, obs_local, 1, obs_remote, n_remote), merge_infos(
             info_local, 1, info_remote, n_remote
         )
+
+    def _reset_mask(self, options: dict[str, Any] | None) -> np.ndarray | None:
+        """`options["reset_mask"]`, checked as Gymnasium checks it, or None when not given."""
+        if options is None or "reset_mask" not in options:
+            return None
+        mask = options["reset_mask"]
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError(f"`options['reset_mask']` must be a numpy array of dtype np.bool_, got {mask!r}")
+        if mask.shape != (self.num_envs,) or not mask.any():
+            raise ValueError(
+                f"`options['reset_mask']` must have shape ({self.num_envs},) and at least one True, got {mask}"
+            )
+        return mask
+
+    @staticmethod
+    def _collect_after_error(wait: Callable[[], Any]) -> None:
+        """Collect the workers' pending call after this process's half failed, so the error raised is
+        that one and not a later "pending call"; a worker's own error has been logged by Gymnasium."""
+        try:
+            wait()
+        except Exception:  # noqa: S110
+            pass
 
     def step(self, actions):
         n_remote = self.num_envs - 1
@@ -174,11 +218,7 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
         try:
             obs_l, rew_l, term_l, trunc_l, info_l = self.local.step(local_actions)
         except BaseException:
-            # Collect the workers' step, so the error raised is this one and not a later "pending call".
-            try:
-                self.remote.step_wait()
-            except Exception:  # noqa: S110  a worker's own error: Gymnasium has logged it and shut that worker
-                pass
+            self._collect_after_error(self.remote.step_wait)
             raise
         obs_r, rew_r, term_r, trunc_r, info_r = self.remote.step_wait()
         return (
@@ -211,6 +251,6 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         try:
-            self.remote.close()
+            self.remote.close(**kwargs)  # timeout, terminate: as AsyncVectorEnv.close takes them
         finally:
             self.local.close()
