@@ -164,6 +164,17 @@ def epsilon_at(frame: int, config: DQNConfig) -> float:
     return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
 
 
+def epsilon_greedy(
+    greedy: np.ndarray, epsilon: float, rng: np.random.Generator, exploratory: np.ndarray | None = None
+) -> np.ndarray:
+    """Each copy's greedy action, or with probability epsilon its entry of `exploratory` (default:
+    uniform over the actions)."""
+    explore = rng.random(len(greedy)) < epsilon
+    if exploratory is None:
+        exploratory = rng.integers(0, N_ACTIONS, len(greedy))
+    return np.where(explore, exploratory, greedy)
+
+
 def td_targets(rewards, terminals, next_q_target, gamma: float, next_q_online=None, steps=None) -> torch.Tensor:
     """r + gamma^steps (1 - terminal) Q'(s', a*): a* = argmax of the online net (double DQN) or of Q'.
 
@@ -247,11 +258,7 @@ class DQNAgent:
     ) -> np.ndarray:
         """Epsilon-greedy action indices for a batch of states (n, state_dim); an exploring copy
         takes its entry of `exploratory` (default: uniform over the actions)."""
-        greedy = self.q_values(states).argmax(axis=1)
-        explore = rng.random(len(greedy)) < epsilon
-        if exploratory is None:
-            exploratory = rng.integers(0, N_ACTIONS, len(greedy))
-        return np.where(explore, exploratory, greedy)
+        return epsilon_greedy(self.q_values(states).argmax(axis=1), epsilon, rng, exploratory)
 
     def greedy(self, state: np.ndarray) -> int:
         return int(self.q_values(state)[0].argmax())
@@ -275,10 +282,7 @@ class DQNAgent:
         greedy = q[:, 0].argmax(dim=1).numpy()
         if epsilon <= 0 or rng is None:
             return greedy, memory
-        explore = rng.random(len(greedy)) < epsilon
-        if exploratory is None:
-            exploratory = rng.integers(0, N_ACTIONS, len(greedy))
-        return np.where(explore, exploratory, greedy), memory
+        return epsilon_greedy(greedy, epsilon, rng, exploratory), memory
 
     def update(self, batch: dict[str, np.ndarray]) -> float:
         """One gradient step on the Huber TD loss; syncs the target net as configured. Returns the loss."""
