@@ -135,6 +135,27 @@ def test_culling_never_changes_the_image():
         assert hidden_total > 0, "nothing was culled: the test would not notice culling bugs"
 
 
+@pytest.mark.render
+def test_culling_follows_the_scene_when_its_geom_list_changes():
+    # The culled-geom layout is kept between frames; hiding and showing geoms changes the
+    # scene's list (indices shift), which must not leave a stale layout behind.
+    model = _cluttered_scene()
+    model.geom_group[2::3] = 3  # a third of the clutter in group 3
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with (
+        FisheyeRenderer(model, ["eye"], cull=True) as culled,
+        FisheyeRenderer(model, ["eye"], cull=False) as full,
+    ):
+        counts = []
+        for shown in (1, 0, 1):
+            for cam in (culled, full):
+                cam._option.geomgroup[3] = shown
+            np.testing.assert_array_equal(culled.render(data), full.render(data))
+            counts.append(culled._scene.ngeom)
+        assert counts[1] < counts[0] == counts[2], counts
+
+
 def _world() -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The project's two-car track scene at its home keyframe."""
     from rc_testbed.world import scene as world_scene

@@ -117,6 +117,8 @@ class FisheyeRenderer:
         self._face_mounts = np.array([vp.mount for vp in self._viewports])
         self.cull = bool(cull)
         self._frusta_key: tuple[float, float] | None = None
+        self._cull_key: tuple[object, ...] | None = None
+        self._cull_cache: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.empty(0, int),) * 2 + (np.empty(0),)
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
@@ -324,37 +326,51 @@ class FisheyeRenderer:
         ):
             return None
         t = self._geom_table[: scene.ngeom]
-        types, objtypes, objids, centres, mats, rbounds = (
-            t["type"],
-            t["objtype"],
-            t["objid"],
-            t["pos"],
-            t["mat"],
-            t["modelrbound"],
-        )
-        # Only the model's own geoms are culled (bounded by modelrbound about pos, or
-        # a plane); decorations, sites and the rest are always drawn.
-        model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
-        plane_idx = np.flatnonzero(model_geom & (types == _PLANE))
-        sphere_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
-        # The scene stores float32: pad the bounds by far more than its rounding.
-        radii = rbounds[sphere_idx].astype(float) * (1.0 + 1e-4) + 1e-6 * far
-        sphere_centres = centres[sphere_idx].astype(float)
-        plane_points = centres[plane_idx].astype(float)
-        plane_normals = mats[plane_idx][:, [2, 5, 8]].astype(float)  # row-major 3x3: the z column
+        types = t["type"]
+        plane_idx, sphere_idx, radii = self._cull_layout(t, far)
+        sphere_centres = t["pos"][sphere_idx].astype(float)
+        plane_points = t["pos"][plane_idx].astype(float)
+        plane_normals = t["mat"][plane_idx][:, [2, 5, 8]].astype(float)  # row-major 3x3: the z column
         normals, offsets, corners = self._face_frusta(near, far)
         n_faces = normals.shape[0]
         seen = np.ones((len(self._viewports), len(types)), bool)
         for m in range(len(self._cam_ids)):
             rows = slice(m * n_faces, (m + 1) * n_faces)  # viewports are laid out mount by mount
             # World -> mount frame: rot's columns are the mount's axes.
-            seen[rows, sphere_idx] = culling.spheres_visible(
-                normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii
-            )
-            seen[rows, plane_idx] = culling.planes_visible(
-                corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m]
-            )
+            if len(sphere_idx):
+                seen[rows, sphere_idx] = culling.spheres_visible(
+                    normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii
+                )
+            if len(plane_idx):
+                seen[rows, plane_idx] = culling.planes_visible(
+                    corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m]
+                )
         return types.copy(), np.where(seen, types, _NO_GEOM).astype(np.int32)
+
+    def _cull_layout(self, table: np.ndarray, far: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(plane indices, bounded-geom indices, their padded radii) of the scene's geoms.
+
+        Only the model's own geoms are culled (bounded by modelrbound about pos, or a
+        plane); decorations, sites and the rest are always drawn. Which geoms those are
+        changes only when the scene's list does, so the answer is kept until then.
+        """
+        key = (
+            table["objtype"].tobytes(),
+            table["objid"].tobytes(),
+            table["type"].tobytes(),
+            table["modelrbound"].tobytes(),
+            far,
+        )
+        if self._cull_key != key:
+            types, objtypes, objids, rbounds = table["type"], table["objtype"], table["objid"], table["modelrbound"]
+            model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
+            plane_idx = np.flatnonzero(model_geom & (types == _PLANE))
+            sphere_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
+            # The scene stores float32: pad the bounds by far more than its rounding.
+            radii = rbounds[sphere_idx].astype(float) * (1.0 + 1e-4) + 1e-6 * far
+            self._cull_cache = (plane_idx, sphere_idx, radii)
+            self._cull_key = key
+        return self._cull_cache
 
     def _set_geom_types(self, types: np.ndarray) -> None:
         """Write `types` (ngeom,) into the scene's geoms (mjr_render draws nothing for mjGEOM_NONE)."""
