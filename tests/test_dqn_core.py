@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -172,3 +174,43 @@ def test_rule_exploration_takes_the_rules_action_when_exploring():
     assert np.all(agent.act(states, 0.0, rng, exploratory) == agent.greedy(states[0]))
     with pytest.raises(ValueError, match="rule_exploration"):
         DQNConfig(rule_exploration=1.5)
+
+
+def test_a_trained_agent_drives_with_the_network_its_config_names(tmp_path):
+    from rc_testbed.dqn.agent import GreedyPolicy
+    from rc_testbed.dqn.play import load_policy
+
+    agent = DQNAgent(DQNConfig(hidden=(16,), history=1, seed=4))
+    with torch.no_grad():  # make the two networks disagree, as after training
+        for p in agent.target.parameters():
+            p.add_(torch.randn_like(p))
+    states = np.random.default_rng(2).random((40, 4), dtype=np.float32)
+    online = agent.q_values(states, "online").argmax(axis=1)
+    target = agent.q_values(states, "target").argmax(axis=1)
+    assert (online != target).any(), "the networks agree: the test would not tell them apart"
+    assert agent.config.greedy_network == "online"  # the default: the latest weights
+    assert [GreedyPolicy(agent)(s) for s in states] == list(online)
+    assert [GreedyPolicy(agent, "target")(s) for s in states] == list(target)
+    averaged = dataclasses.replace(agent.config, greedy_network="target")
+    path = str(agent.save(tmp_path / "a.pt", frame=0))
+    assert [load_policy(path)(s) for s in states] == list(online)
+    assert [load_policy(path, "target")(s) for s in states] == list(target)
+    agent.config = averaged  # a run configured to drive with the averaged weights
+    path = str(agent.save(tmp_path / "b.pt", frame=0))
+    assert [load_policy(path)(s) for s in states] == list(target)
+    assert [load_policy(path, "online")(s) for s in states] == list(online)
+    # Exploring during training stays with the online network.
+    np.testing.assert_array_equal(agent.act(states, 0.0, np.random.default_rng(0)), online)
+    with pytest.raises(ValueError, match="greedy_network"):
+        DQNConfig(greedy_network="average")
+    with pytest.raises(ValueError, match="network"):
+        GreedyPolicy(agent, "best")
+
+
+def test_a_checkpoint_saved_before_greedy_network_drives_with_its_online_network(tmp_path):
+    agent = DQNAgent(DQNConfig(hidden=(8,), history=1, greedy_network="target"))
+    path = agent.save(tmp_path / "old.pt", frame=0)
+    payload = torch.load(path, weights_only=True)
+    del payload["config"]["greedy_network"]
+    torch.save(payload, path)
+    assert DQNAgent.load(path).config.greedy_network == "online"  # what it was scored with then

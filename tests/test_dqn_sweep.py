@@ -209,3 +209,33 @@ def test_play_drives_in_the_arena_it_is_given(capsys):
     printed = float(capsys.readouterr().out.split(":")[1].split("m")[0])
     expected = score_runs({"rule": [rule_action]}, [20_000], beams, 3.0)["rule"][0]["distance_m"][0]
     assert printed == pytest.approx(expected, abs=0.01)
+
+
+def test_compare_and_play_drive_with_the_network_asked_for(tmp_path, capsys):
+    import torch
+
+    from rc_testbed.dqn import DQNAgent
+
+    # A checkpoint whose online network always reverses and whose target network always goes
+    # straight on: which one drove shows in the distance.
+    agent = DQNAgent(DQNConfig(hidden=(8,), history=1, task_kwargs=TASK))
+    with torch.no_grad():
+        for net, action in ((agent.online, 3), (agent.target, 1)):
+            last = net.net[-1]
+            last.weight.zero_()
+            last.bias.zero_()
+            last.bias[action] = 1.0
+    path = str(agent.save(tmp_path / "a.pt", frame=0))
+    distances = {}
+    for network in ("online", "target", None):
+        out = tmp_path / f"{network}.json"
+        argv = ["dqn", "compare", "--policy", path, "--episodes", "1", "--time-limit", "2", "--json", str(out)]
+        assert main([*argv, *(["--network", network] if network else [])]) == 0
+        distances[network] = json.loads(out.read_text())["dqn"]["distance_m"]["iqm"]
+    assert distances["target"] > 2.0 > distances["online"]  # straight on drives ~4 m in 2 s
+    assert distances[None] == distances["online"]  # the default: the config's, the latest weights
+    capsys.readouterr()
+    assert main(["dqn", "play", "--policy", path, "--episodes", "1", "--time-limit", "2"]) == 0
+    assert main(["dqn", "play", "--policy", path, "--episodes", "1", "--time-limit", "2", "--network", "target"]) == 0
+    online_line, target_line = capsys.readouterr().out.strip().splitlines()
+    assert float(online_line.split()[2]) < 2.0 < float(target_line.split()[2])

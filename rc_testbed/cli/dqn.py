@@ -10,6 +10,10 @@ ARENA_HELP = (
     "arena/obstacle_avoid keywords every policy drives in, e.g. '{\"rangefinder_beam_deg\": 30}' "
     "(default: the ones the checkpoints were trained in, the task's defaults for 'rule' and 'random')"
 )
+NETWORK_HELP = (
+    "the network of each checkpoint that drives: target (the Polyak-averaged weights) or online "
+    "(the latest); default: the one its config names (greedy_network; runs saved before it: online)"
+)
 
 
 def register(subparsers) -> None:
@@ -40,6 +44,7 @@ def register(subparsers) -> None:
     pl.add_argument("--size", type=int, default=320, help="video side (px)")
     pl.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode")
     pl.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
+    pl.add_argument("--network", choices=["target", "online"], help=NETWORK_HELP)
     pl.set_defaults(func=_play)
 
     c = sub.add_parser("compare", help="distance before a crash: DQN vs random vs rule, same seeds, IQM with CIs")
@@ -58,6 +63,7 @@ def register(subparsers) -> None:
         "about 4 ms a step)",
     )
     c.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
+    c.add_argument("--network", choices=["target", "online"], help=NETWORK_HELP)
     c.add_argument("--json", help="also write the scores (IQMs, CIs, per-episode records) here")
     c.add_argument("--markdown", help="also write the results table (markdown) here")
     c.set_defaults(func=_compare)
@@ -137,7 +143,7 @@ def _play(args) -> int:
     from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
     results = play(
-        load_policy(policy_spec),
+        load_policy(policy_spec, args.network),
         args.episodes,
         args.seed,
         video=args.video,
@@ -167,7 +173,7 @@ def _compare(args) -> int:
     arena = _arena_option(args.arena)
     runs: dict = {}
     if args.policy:
-        runs["dqn"] = [load_policy(spec) for spec in args.policy]
+        runs["dqn"] = [load_policy(spec, args.network) for spec in args.policy]
     if arena is None:
         arena = _common_arena(args.policy or [], runs.get("dqn", []))
     runs["random"] = [RandomPolicy()]

@@ -26,6 +26,8 @@ from rc_testbed.dqn.recurrent import RecurrentQNetwork, sequence_targets
 from rc_testbed.policy.checkpoint import FORMAT as POLICY_FORMAT
 from rc_testbed.policy.checkpoint import CheckpointMismatch, read_torch_file
 
+GREEDY_NETWORKS = ("target", "online")
+
 
 @dataclass(frozen=True)
 class DQNConfig:
@@ -67,6 +69,12 @@ class DQNConfig:
     sequence_length: int = 16
     burn_in: int = 8
     sequences_per_batch: int = 16
+    # The network a trained agent drives with (evaluation, compare, play, the scored checkpoint):
+    # "online", the latest weights, or "target", the Polyak average of its last few hundred updates
+    # (tau; with hard copies, the last copy). Training always explores with the online network. The
+    # averaged weights scored 3.5-5.5 m higher on the held-out episodes of four 5-seed sweeps, and
+    # 4.3 m lower on 20 validation episodes of the defaults' sweep: no gain beyond the episodes' spread.
+    greedy_network: str = "online"
     huber_delta: float = 1.0
     grad_clip: float = 10.0
     epsilon_start: float = 1.0
@@ -106,6 +114,8 @@ class DQNConfig:
             raise ValueError("need recurrent >= 0, sequence_length >= 1, burn_in >= 0 and sequences_per_batch >= 1")
         if self.recurrent and (self.mirror or self.dropout > 0):
             raise ValueError("a recurrent Q-network (recurrent > 0) trains without mirror and dropout")
+        if self.greedy_network not in GREEDY_NETWORKS:
+            raise ValueError(f"greedy_network must be one of {GREEDY_NETWORKS}, got {self.greedy_network!r}")
         if self.lr_end is not None and not 0 < self.lr_end <= self.lr:
             raise ValueError(f"lr_end must be in (0, lr], got {self.lr_end}")
 
@@ -134,6 +144,7 @@ LEGACY_DEFAULTS = {
     "action_repeat": 1,
     "rates_per_step": False,
     "recurrent": 0,
+    "greedy_network": "online",
 }
 
 
@@ -200,8 +211,12 @@ class GreedyPolicy:
     stateless, and a recurrent agent's memory lives here, reset by `begin_episode`.
     """
 
-    def __init__(self, agent: DQNAgent):
+    def __init__(self, agent: DQNAgent, network: str | None = None):
+        """`network` ("target" or "online") overrides the one the agent's config names."""
         self.agent = agent
+        self.network = agent.config.greedy_network if network is None else network
+        if self.network not in GREEDY_NETWORKS:
+            raise ValueError(f"network must be one of {GREEDY_NETWORKS}, got {self.network!r}")
         self.actions = agent.config.actions
         self.history = agent.config.history
         self.last_action = agent.config.last_action
@@ -216,10 +231,12 @@ class GreedyPolicy:
 
     def __call__(self, state) -> int:
         if not self.agent.config.recurrent:
-            return self.agent.greedy(state)
+            return self.agent.greedy(state, self.network)
         if self._memory is None:
             self._memory = self.agent.initial_memory(1)
-        action, self._memory = self.agent.act_recurrent(np.atleast_2d(state), self._memory, 0.0, None)
+        action, self._memory = self.agent.act_recurrent(
+            np.atleast_2d(state), self._memory, 0.0, None, network=self.network
+        )
         return int(action[0])
 
 
@@ -243,12 +260,19 @@ class DQNAgent:
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr)
         self.updates = 0
 
+    def network(self, name: str) -> torch.nn.Module:
+        """The "online" or the "target" network."""
+        if name not in GREEDY_NETWORKS:
+            raise ValueError(f"network must be one of {GREEDY_NETWORKS}, got {name!r}")
+        return self.online if name == "online" else self.target
+
     @torch.no_grad()
-    def q_values(self, states: np.ndarray) -> np.ndarray:
-        dropout = self.config.dropout > 0  # only dropout differs between train and eval mode
+    def q_values(self, states: np.ndarray, network: str = "online") -> np.ndarray:
+        net = self.network(network)
+        dropout = net is self.online and self.config.dropout > 0  # only dropout differs in train mode
         if dropout:
             self.online.eval()
-        q = self.online(torch.as_tensor(np.atleast_2d(states), dtype=torch.float32)).numpy()
+        q = net(torch.as_tensor(np.atleast_2d(states), dtype=torch.float32)).numpy()
         if dropout:
             self.online.train()
         return q  # (n, n_actions)
@@ -260,8 +284,8 @@ class DQNAgent:
         takes its entry of `exploratory` (default: uniform over the actions)."""
         return epsilon_greedy(self.q_values(states).argmax(axis=1), epsilon, rng, exploratory)
 
-    def greedy(self, state: np.ndarray) -> int:
-        return int(self.q_values(state)[0].argmax())
+    def greedy(self, state: np.ndarray, network: str = "online") -> int:
+        return int(self.q_values(state, network)[0].argmax())
 
     def initial_memory(self, n: int) -> torch.Tensor:
         """A recurrent network's memory at the start of n episodes: zeros (1, n, recurrent)."""
@@ -275,10 +299,12 @@ class DQNAgent:
         epsilon: float,
         rng: np.random.Generator | None,
         exploratory: np.ndarray | None = None,
+        network: str = "online",
     ) -> tuple[np.ndarray, torch.Tensor]:
         """Epsilon-greedy actions of the recurrent network for (n, state_dim) states, one decision
         each, and its new (1, n, recurrent) memory (the memory advances whatever is explored)."""
-        q, memory = self.online(torch.as_tensor(states, dtype=torch.float32)[:, None, :], memory)
+        net = self.network(network)
+        q, memory = net(torch.as_tensor(states, dtype=torch.float32)[:, None, :], memory)
         greedy = q[:, 0].argmax(dim=1).numpy()
         if epsilon <= 0 or rng is None:
             return greedy, memory

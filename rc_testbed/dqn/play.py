@@ -11,15 +11,19 @@ from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
 from rc_testbed.suite.arena import OVERHEAD_CAMERA
 
 
-def load_policy(spec: str):
-    """A policy from a checkpoint path, or the baselines 'rule' / 'random'. Returns (state) -> action."""
+def load_policy(spec: str, network: str | None = None):
+    """A policy from a checkpoint path, or the baselines 'rule' / 'random'. Returns (state) -> action.
+
+    `network` ("target" or "online") picks which of a checkpoint's networks drives (default: the
+    one its config names); the baselines ignore it.
+    """
 
     if spec == "rule":
         return rule_action
     if spec == "random":
         return RandomPolicy()
 
-    return AgentPolicy(DQNAgent.load(spec))
+    return AgentPolicy(DQNAgent.load(spec), network)
 
 
 AgentPolicy = GreedyPolicy  # the name this module used before agent.py owned it
