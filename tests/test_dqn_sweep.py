@@ -239,3 +239,16 @@ def test_compare_and_play_drive_with_the_network_asked_for(tmp_path, capsys):
     assert main(["dqn", "play", "--policy", path, "--episodes", "1", "--time-limit", "2", "--network", "target"]) == 0
     online_line, target_line = capsys.readouterr().out.strip().splitlines()
     assert float(online_line.split()[2]) < 2.0 < float(target_line.split()[2])
+
+
+def test_compare_and_sweep_score_the_same_100_held_out_episodes_by_default():
+    # 20 episodes moved the rule's IQM by 10 m from one set to another (README): both commands
+    # default to the sweep's 100, so their tables are of the same episodes.
+    from rc_testbed.cli import build_parser
+
+    parser = build_parser()
+    compare = parser.parse_args(["dqn", "compare"])
+    sweep = parser.parse_args(["dqn", "sweep", "--out", "x"])
+    defaults = SweepConfig()
+    assert defaults.episodes == 100
+    assert (compare.episodes, compare.seed) == (sweep.episodes, sweep.seed) == (100, defaults.episode_seed)

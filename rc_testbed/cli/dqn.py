@@ -53,7 +53,9 @@ def register(subparsers) -> None:
         nargs="+",
         help="checkpoint(s) (.pt), one per training seed (scored together); omit to compare the baselines only",
     )
-    c.add_argument("--episodes", type=int, default=20)
+    c.add_argument(
+        "--episodes", type=int, default=100, help="episodes per policy, the sweep's held-out ones by default"
+    )
     c.add_argument("--seed", type=int, default=20_000, help="first episode seed")
     c.add_argument("--time-limit", type=float, default=30.0, help="seconds per episode (distance is censored there)")
     c.add_argument(
@@ -82,7 +84,7 @@ def register(subparsers) -> None:
         default="final",
         help="score final.pt, or the best checkpoint on validation episodes (disjoint from the held-out ones)",
     )
-    w.add_argument("--episodes", type=int, default=20, help="held-out episodes")
+    w.add_argument("--episodes", type=int, default=100, help="held-out episodes")
     w.add_argument("--seed", type=int, default=20_000, help="first held-out episode seed")
     w.add_argument("--validation-episodes", type=int, default=10)
     w.add_argument("--validation-seed", type=int, default=30_000, help="first validation episode seed")

@@ -51,7 +51,9 @@ class SweepConfig:
     first_seed: int = 0
     workers: int = 2  # training processes at a time
     checkpoint: str = "final"  # "final", or "best" on the validation episodes
-    episodes: int = 20  # held-out episodes, seeds episode_seed ..
+    # Held-out episodes, seeds episode_seed ..: 100, as one set of 20 against another moved the rule's
+    # IQM by 11 m and turned a 3-of-5 verdict (20 episodes) into 1 of 5 (100; README).
+    episodes: int = 100
     episode_seed: int = 20_000
     validation_episodes: int = 10  # only for checkpoint="best"
     validation_seed: int = 30_000
