@@ -44,6 +44,9 @@ class DQNConfig:
     n_step: int = 3  # n-step returns: r_t + ... + gamma^(n-1) r_t+n-1 + gamma^n Q(s_t+n)
     history: int = 3  # frames in the state: 1 = the current readings, k adds k - 1 rates (env.with_rates)
     last_action: bool = False  # the previous action's one-hot ends the state (the wheels lag the command)
+    # The hand rule's action on the current readings, as a one-hot at the state's end (after
+    # last_action's): advice the agent can follow from the start and learn where to overrule.
+    rule_feature: bool = False
     # Control steps each decision holds its action for (Atari's frame skip): 4 = a decision every 160 ms.
     # gamma stays per control step, so a decision is discounted by gamma ** action_repeat and the horizon
     # in seconds is unchanged. Over 5 seeds, 4 gave an IQM of 39.6 m against 31.5 m for 1 (README).
@@ -112,6 +115,9 @@ class DQNConfig:
             raise ValueError(f"rule_exploration must be in [0, 1], got {self.rule_exploration}")
         if self.recurrent < 0 or self.sequence_length < 1 or self.burn_in < 0 or self.sequences_per_batch < 1:
             raise ValueError("need recurrent >= 0, sequence_length >= 1, burn_in >= 0 and sequences_per_batch >= 1")
+        if self.rule_feature and self.mirror:
+            # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
+            raise ValueError("rule_feature trains without mirror (the rule's mirror image is not the rule)")
         if self.recurrent and (self.mirror or self.dropout > 0):
             raise ValueError("a recurrent Q-network (recurrent > 0) trains without mirror and dropout")
         if self.greedy_network not in GREEDY_NETWORKS:
@@ -145,6 +151,7 @@ LEGACY_DEFAULTS = {
     "rates_per_step": False,
     "recurrent": 0,
     "greedy_network": "online",
+    "rule_feature": False,
 }
 
 
@@ -220,6 +227,7 @@ class GreedyPolicy:
         self.actions = agent.config.actions
         self.history = agent.config.history
         self.last_action = agent.config.last_action
+        self.rule_feature = agent.config.rule_feature
         self.action_repeat = agent.config.action_repeat
         self.rate_steps = rate_steps(agent.config)
         self.task_kwargs = dict(agent.config.task_kwargs)
@@ -246,7 +254,7 @@ class DQNAgent:
     def __init__(self, config: DQNConfig):
         self.config = config
         torch.manual_seed(config.seed)
-        dim = state_dim(config.history, config.last_action)
+        dim = state_dim(config.history, config.last_action, config.rule_feature)
         self.online: torch.nn.Module
         self.target: torch.nn.Module
         if config.recurrent:

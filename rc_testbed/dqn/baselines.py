@@ -11,24 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rc_testbed.dqn.actions import LEFT, N_ACTIONS, RIGHT, STRAIGHT, ActionConfig
+from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
 from rc_testbed.dqn.env import EpisodeResult, make_env, run_episode
-
-
-def rule_action(state: np.ndarray, clear_fraction: float = 0.4) -> int:
-    """Steer away from the nearest ray: straight while every ray reads > clear_fraction of the range.
-
-    Nearest ray left -> right, right -> left; centre -> towards the freer side.
-    """
-    left, centre, right = float(state[0]), float(state[1]), float(state[2])
-    if min(left, centre, right) > clear_fraction:
-        return STRAIGHT
-    nearest = int(np.argmin([left, centre, right]))
-    if nearest == 0:
-        return RIGHT
-    if nearest == 2:
-        return LEFT
-    return LEFT if left >= right else RIGHT
+from rc_testbed.dqn.rule import rule_action  # noqa: F401  (re-exported: the baselines' rule)
 
 
 class RandomPolicy:

@@ -15,7 +15,9 @@ rates of change of the three readings (`with_rates`), newest first, so the first
 four entries stay the current state (the hand rule reads those). With `last_action`
 the state ends with a one-hot of the agent's previous action (zeros at an episode's
 start): the command reaches the wheels through the car's delay and servo slew, so the
-wheels' angle now depends on what was asked before, which the readings do not show.
+wheels' angle now depends on what was asked before, which the readings do not show. With
+`rule_feature` it ends with a one-hot of the action the hand rule (dqn/rule.py) would take on
+the current readings: the agent can follow the rule from its first updates and learn where not to.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 
 from rc_testbed import suite
 from rc_testbed.dqn.actions import LEFT, N_ACTIONS, RIGHT, ActionConfig, action_to_command
+from rc_testbed.dqn.rule import rule_action
 from rc_testbed.suite.base import CONTROL_TIMESTEP_S
 
 STATE_DIM = 4
@@ -40,9 +43,10 @@ def state_vector(observation, max_range_m: float) -> np.ndarray:
     return np.concatenate([r, [observation["speed"][0] / SPEED_SCALE_MPS]]).astype(np.float32)
 
 
-def state_dim(history: int = 1, last_action: bool = False) -> int:
-    """Length of the agent's state: 4, plus 3 rates per extra frame, plus the previous action's one-hot."""
-    return STATE_DIM + 3 * (history - 1) + (N_ACTIONS if last_action else 0)
+def state_dim(history: int = 1, last_action: bool = False, rule_feature: bool = False) -> int:
+    """Length of the agent's state: 4, plus 3 rates per extra frame, plus the previous action's
+    one-hot, plus the rule's action's one-hot."""
+    return STATE_DIM + 3 * (history - 1) + (N_ACTIONS if last_action else 0) + (N_ACTIONS if rule_feature else 0)
 
 
 def with_rates(frames: np.ndarray, max_range_m: float, steps_apart: int = 1) -> np.ndarray:
@@ -81,15 +85,25 @@ def mirror_states(states: np.ndarray, last_action: bool = False) -> np.ndarray:
 
 class StateHistory:
     """The agent's state for n episodes: the last k state vectors (a reset fills all k with the
-    first, so rates start at 0) and, with `last_action`, the one-hot of the previous action."""
+    first, so rates start at 0), with `last_action` the one-hot of the previous action and with
+    `rule_feature` the one-hot of the hand rule's action on the newest readings."""
 
-    def __init__(self, n: int, history: int, max_range_m: float, last_action: bool = False, steps_apart: int = 1):
+    def __init__(
+        self,
+        n: int,
+        history: int,
+        max_range_m: float,
+        last_action: bool = False,
+        steps_apart: int = 1,
+        rule_feature: bool = False,
+    ):
         if history < 1:
             raise ValueError(f"history must be >= 1, got {history}")
         self.frames = np.zeros((n, history, STATE_DIM), dtype=np.float32)
         self.previous = np.zeros((n, N_ACTIONS if last_action else 0), dtype=np.float32)
         self.max_range_m = max_range_m
         self.steps_apart = steps_apart  # control steps between frames, for the rates
+        self.rule_feature = rule_feature
 
     def reset(self, i: int, state: np.ndarray) -> np.ndarray:
         self.frames[i] = state
@@ -109,7 +123,12 @@ class StateHistory:
 
     def vector(self, i: int) -> np.ndarray:
         rates = with_rates(self.frames[i : i + 1], self.max_range_m, self.steps_apart)[0]
-        return np.concatenate([rates, self.previous[i]])
+        parts = [rates, self.previous[i]]
+        if self.rule_feature:
+            advice = np.zeros(N_ACTIONS, dtype=np.float32)
+            advice[rule_action(self.frames[i, 0])] = 1.0
+            parts.append(advice)
+        return np.concatenate(parts)
 
 
 @dataclass
@@ -141,6 +160,7 @@ class VecArena:
         last_action: bool = False,
         action_repeat: int = 1,
         rate_steps: int = 1,
+        rule_feature: bool = False,
     ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
@@ -150,8 +170,8 @@ class VecArena:
         ]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
-        self.history = StateHistory(n_envs, history, self.max_range_m, last_action, rate_steps)
-        self.state_dim = state_dim(history, last_action)
+        self.history = StateHistory(n_envs, history, self.max_range_m, last_action, rate_steps, rule_feature)
+        self.state_dim = state_dim(history, last_action, rule_feature)
         self.action_repeat = int(action_repeat)
         self.ended = np.zeros(n_envs, dtype=bool)  # which copies' episodes ended in the last step
         self.control_steps = np.zeros(n_envs, dtype=int)  # control steps each copy took in the last step
@@ -254,6 +274,7 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
         max_range,
         getattr(policy, "last_action", False),
         getattr(policy, "rate_steps", 1),
+        getattr(policy, "rule_feature", False),
     )
     ts = env.reset()
     state = history.reset(0, state_vector(ts.observation, max_range))

@@ -103,10 +103,11 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         last_action=config.last_action,
         action_repeat=config.action_repeat,
         rate_steps=rate_steps(config),
+        rule_feature=config.rule_feature,
     )
     windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
-    dim = state_dim(config.history, config.last_action)
+    dim = state_dim(config.history, config.last_action, config.rule_feature)
     # A recurrent agent learns from whole episodes (recurrent.py), the MLP from n-step transitions.
     buffer: ReplayBuffer | EpisodeReplay = (
         EpisodeReplay(config.buffer_capacity, dim, config.n_step, decision_gamma(config))
