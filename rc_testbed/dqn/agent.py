@@ -222,8 +222,7 @@ class GreedyPolicy:
         """`network` ("target" or "online") overrides the one the agent's config names."""
         self.agent = agent
         self.network = agent.config.greedy_network if network is None else network
-        if self.network not in GREEDY_NETWORKS:
-            raise ValueError(f"network must be one of {GREEDY_NETWORKS}, got {self.network!r}")
+        agent.network(self.network)  # refuses an unknown name now, not at the first decision
         self.actions = agent.config.actions
         self.history = agent.config.history
         self.last_action = agent.config.last_action

@@ -256,7 +256,7 @@ def run_episode(env, policy, seed: int, actions: ActionConfig = ActionConfig(), 
     A policy with `reseed(seed)` (the random baseline) is reseeded first; a policy with
     `actions` (a trained agent) drives with the action set it learnt, not `actions`, and
     one with `history` sees that many frames (`with_rates`, `rate_steps` apart), one with `last_action`
-    its previous action, and one with `action_repeat` k holds each action for k control steps;
+    its previous action, one with `rule_feature` the rule's action, and one with `action_repeat` k holds each action for k control steps;
     `on_step(env)`, if given, is called before every control step (play uses it to record video frames).
     """
     actions = getattr(policy, "actions", actions)
