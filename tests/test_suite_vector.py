@@ -6,17 +6,22 @@ after an episode's end returns (next-step autoreset), and that a seed and a list
 of actions give the same observations twice, sync or async.
 """
 
+import functools
 import multiprocessing
+import os
+import threading
+import time
 import warnings
 
 import gymnasium
 import numpy as np
 import pytest
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
+from vector_toys import InfoToyEnv
 
 from rc_testbed import suite
-from rc_testbed.suite import gym_adapter
-from rc_testbed.suite.inline_vector import InlineAsyncVectorEnv, merge_infos
+from rc_testbed.suite import gym_adapter, inline_vector
+from rc_testbed.suite.inline_vector import InlineAsyncVectorEnv, SpinningPipe
 from rc_testbed.suite.wrappers import FlatState, flatten_state, state_layout
 
 LANE_KEEP = "rc_testbed/LaneKeep-v1"
@@ -190,12 +195,15 @@ def assert_same_info(a, b, where):
             assert a[key].dtype == b[key].dtype, f"{where}/{key}"
 
 
-@pytest.mark.parametrize("autoreset_mode", ["NextStep", "SameStep"])
-def test_the_inline_vector_env_returns_what_gymnasiums_async_env_returns(autoreset_mode):
-    """Observations, rewards, terminations and infos (values, dtypes, masks), across autoresets."""
+@pytest.mark.parametrize(("autoreset_mode", "spin_s"), [("NextStep", 0.0), ("SameStep", 0.002)])
+def test_the_inline_vector_env_returns_what_gymnasiums_async_env_returns(autoreset_mode, spin_s):
+    """Observations, rewards, terminations and infos (values, dtypes, masks), across autoresets;
+    with blocking waits and with spinning ones (the workers then run Gymnasium's loop on a SpinningPipe)."""
     seed, batches = 7, actions(12, 3, seed=4)
     kwargs = {"task_kwargs": SHORT, "autoreset_mode": autoreset_mode}
-    inline = full_trace(gymnasium.make_vec(LANE_KEEP, 3, **kwargs), seed, batches)
+    inline_envs = gymnasium.make_vec(LANE_KEEP, 3, spin_s=spin_s, **kwargs)
+    assert inline_envs.spin_s == spin_s
+    inline = full_trace(inline_envs, seed, batches)
     plain = full_trace(gymnasium.make_vec(LANE_KEEP, 3, inline=False, **kwargs), seed, batches)
     for t, (a, b) in enumerate(zip(inline, plain)):
         assert len(a) == len(b)
@@ -207,20 +215,17 @@ def test_the_inline_vector_env_returns_what_gymnasiums_async_env_returns(autores
     assert any(step[3].any() for step in inline[1:])  # the 12 steps crossed an episode's end
 
 
-def test_merge_infos_fills_a_key_one_side_lacks_as_gymnasium_does():
-    reference = SyncVectorEnv([lambda: gymnasium.make(LANE_KEEP, task_kwargs=SHORT)] * 3)
-    per_env = [{"a": 1.0, "n": {"x": 2}}, {"b": "late"}, {"a": 3.0, "n": {"x": 4}, "b": "end"}]
-    expected: dict = {}
-    for i, info in enumerate(per_env):
-        expected = reference._add_info(expected, info, i)
-    head = reference._add_info({}, per_env[0], 0)
-    head = {k: (v[:1] if not isinstance(v, dict) else {kk: vv[:1] for kk, vv in v.items()}) for k, v in head.items()}
-    tail: dict = {}
-    for i, info in enumerate(per_env[1:]):
-        tail = reference._add_info(tail, info, i)
-    tail = {k: (v[:2] if not isinstance(v, dict) else {kk: vv[:2] for kk, vv in v.items()}) for k, v in tail.items()}
-    assert_same_info(merge_infos(head, 1, tail, 2), expected, "merged")
-    reference.close()
+@pytest.mark.parametrize("autoreset_mode", ["NextStep", "SameStep"])
+def test_infos_some_envs_lack_are_batched_as_gymnasium_batches_them(autoreset_mode):
+    """Keys only some sub-environments return, nested dicts, the first env's dtype (a float cast to int)."""
+    per_env = [{"a": 1, "n": {"x": 2}}, {"b": "late"}, {"a": 3.5, "n": {"x": 4}, "b": "end"}]
+    env_fns = [functools.partial(InfoToyEnv, info, ends_at=2 + i) for i, info in enumerate(per_env)]
+    batches = np.zeros((5, 3, 2), np.float32)
+    inline = full_trace(InlineAsyncVectorEnv(env_fns, autoreset_mode=autoreset_mode, spin_s=0.002), 0, batches)
+    plain = full_trace(AsyncVectorEnv(env_fns, context="spawn", autoreset_mode=autoreset_mode), 0, batches)
+    for t, (a, b) in enumerate(zip(inline, plain)):
+        assert_same_info(a[-1], b[-1], f"call {t}")
+    assert inline[1][-1]["a"].dtype == np.int64 and inline[1][-1]["a"][2] == 3
 
 
 def test_inline_vector_env_refuses_a_wrong_number_of_seeds():
@@ -293,14 +298,52 @@ def test_close_passes_terminate_to_the_workers():
         assert not process.is_alive()
 
 
-def test_merged_info_arrays_take_the_first_envs_dtype_as_gymnasium_does():
-    reference = SyncVectorEnv([lambda: gymnasium.make(LANE_KEEP, task_kwargs=SHORT)] * 2)
-    expected = reference._add_info(reference._add_info({}, {"x": 1}, 0), {"x": 1.5}, 1)
-    merged = merge_infos(
-        {"x": np.array([1]), "_x": np.array([True])}, 1, {"x": np.array([1.5]), "_x": np.array([True])}, 1
-    )
-    assert_same_info(merged, expected, "merged")
-    reference.close()
+# ----- waiting without sleeping ---------------------------------------------------------
+
+
+def test_a_spinning_pipe_receives_what_is_sent_before_and_after_its_spin_ends():
+    ours, theirs = multiprocessing.Pipe()
+    pipe = SpinningPipe(ours, spin_s=0.01)
+    theirs.send("now")
+    assert pipe.recv() == "now"
+    threading.Timer(0.1, theirs.send, args=("later",)).start()  # after the spin: recv blocks, then returns
+    assert pipe.recv() == "later"
+    pipe.send("back")  # everything else is the pipe's own
+    assert theirs.recv() == "back"
+
+
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="reads CPU times from /proc (Linux)")
+def test_an_idle_worker_spins_for_spin_s_and_then_sleeps():
+    env_fns = [functools.partial(InfoToyEnv, {})] * 2
+    for spin_s, busy in ((0.002, False), (1.0, True)):
+        envs = InlineAsyncVectorEnv(env_fns, spin_s=spin_s)
+        try:
+            envs.reset(seed=0)
+            envs.step(np.zeros((2, 2), np.float32))
+            worker = envs.processes[0].pid
+            before = _cpu_s(worker)
+            time.sleep(0.5)  # no action comes: the worker polls for spin_s, then blocks
+            used = _cpu_s(worker) - before
+        finally:
+            envs.close()
+        assert (used > 0.2) if busy else (used < 0.1), (spin_s, used)
+
+
+def test_spin_s_defaults_to_spinning_only_with_a_core_per_process(monkeypatch):
+    monkeypatch.setattr(inline_vector, "available_cores", lambda: 2)
+    assert inline_vector.resolve_spin_s(None, 2) == inline_vector.DEFAULT_SPIN_S
+    assert inline_vector.resolve_spin_s(None, 3) == 0.0
+    assert inline_vector.resolve_spin_s(0.01, 3) == 0.01
+    with pytest.raises(ValueError, match="spin_s must be >= 0"):
+        inline_vector.resolve_spin_s(-1, 2)
+    with pytest.raises(ValueError, match="applies to the inline vector env"):
+        gymnasium.make_vec(LANE_KEEP, 2, inline=False, spin_s=0.01)
 
 
 # ----- autoreset ----------------------------------------------------------------------

@@ -3,9 +3,11 @@
 Every env runs lane_keep with the 160 px fisheye. A figure counts env steps: one
 sub-environment advancing one 40 ms control step, so a vector step of 2 envs is 2.
 `gymnasium.make_vec(id, 2)` (the ids' vector entry point) steps sub-environment 0 in
-this process and sub-environment 1 in a spawned worker (`InlineAsyncVectorEnv`);
-Gymnasium's own `AsyncVectorEnv` (`inline=False`) is timed beside it, with two
-workers; the sync env steps both envs in this one. The issue's target for the
+this process and sub-environment 1 in a spawned worker (`InlineAsyncVectorEnv`),
+whose processes poll for each other's messages before they block (`spin_s`);
+the same env with blocking waits (`spin_s=0`), Gymnasium's own `AsyncVectorEnv`
+(`inline=False`, two workers) and a sync env (both envs in this one) are timed
+beside it. The issue's target for the
 vector env against one env on 2 cores is 1.7x.
 
 What parallel workers can buy is bounded by the machine, so the run also measures
@@ -140,21 +142,32 @@ def run(quick: bool = False) -> list[Figure]:
     assert isinstance(spawned, InlineAsyncVectorEnv)  # the ids' vector entry point
     spawned.reset(seed=0)
     startup_s = time.perf_counter() - start
+    spin_s = spawned.spin_s
+    blocking = gymnasium.make_vec(TASK, 2, spin_s=0, task_kwargs=TASK_KWARGS)
+    assert isinstance(blocking, InlineAsyncVectorEnv) and blocking.spin_s == 0
     gym_async = gymnasium.make_vec(TASK, 2, inline=False, task_kwargs=TASK_KWARGS)
     assert isinstance(gym_async, AsyncVectorEnv)
-    names = ("one", "async", "gym_async", "sync", "pair", "costless", "costless_gym")
+    names = ("one", "async", "blocking", "gym_async", "sync", "pair", "costless", "costless_gym")
     rates: dict[str, list[float]] = {k: [] for k in names}
-    workers = [*spawned.processes, *gym_async.processes, *overhead_inline.processes, *overhead_gym.processes, *pair]
+    workers = [
+        *spawned.processes,
+        *blocking.processes,
+        *gym_async.processes,
+        *overhead_inline.processes,
+        *overhead_gym.processes,
+        *pair,
+    ]
     pids = [os.getpid()] + [p.pid for p in workers if p.pid is not None]
     try:
-        for envs in (sync, gym_async, overhead_inline, overhead_gym):
+        for envs in (sync, blocking, gym_async, overhead_inline, overhead_gym):
             envs.reset(seed=0)
-        for envs in (sync, spawned, gym_async):
+        for envs in (sync, spawned, blocking, gym_async):
             _vector_rate(envs, 3)
         cpu_before, wall_before = _cpu_s(pids), time.perf_counter()
         for _ in range(rounds):
             rates["one"].append(_one_env_rate(single, steps))
             rates["async"].append(_vector_rate(spawned, steps))
+            rates["blocking"].append(_vector_rate(blocking, steps))
             rates["gym_async"].append(_vector_rate(gym_async, steps))
             rates["sync"].append(_vector_rate(sync, steps))
             rates["costless"].append(_vector_rate(overhead_inline, 5 * steps))
@@ -169,14 +182,15 @@ def run(quick: bool = False) -> list[Figure]:
         barrier.abort()
         raise
     finally:
-        for envs in (single, sync, spawned, gym_async, overhead_inline, overhead_gym):
+        for envs in (single, sync, spawned, blocking, gym_async, overhead_inline, overhead_gym):
             envs.close()
         for process in pair:
             process.join(timeout=60)
-    one, async_, gym_, sync_, pair_ = (
-        statistics.median(rates[k]) for k in ("one", "async", "gym_async", "sync", "pair")
+    one, async_, blocking_, gym_, sync_, pair_ = (
+        statistics.median(rates[k]) for k in ("one", "async", "blocking", "gym_async", "sync", "pair")
     )
     ratios = [a / o for a, o in zip(rates["async"], rates["one"])]
+    blocking_ratios = [a / o for a, o in zip(rates["blocking"], rates["one"])]
     others = "other processes' CPU use unknown"
     if cpu_before is not None and cpu_after is not None:
         other_cores = ((cpu_after[0] - cpu_before[0]) - (cpu_after[1] - cpu_before[1])) / wall_s
@@ -189,8 +203,15 @@ def run(quick: bool = False) -> list[Figure]:
             "vector.async2_pixels_steps_per_s",
             async_,
             "steps/s",
-            f"make_vec's default: env 0 here, env 1 in a spawned worker; {async_ / one:.2f}x one env, "
-            f"{async_ / pair_:.2f} of the free pair; {_spread(rates['async'])}",
+            f"make_vec's default: env 0 here, env 1 in a spawned worker, polling {1000 * spin_s:.0f} ms before "
+            f"blocking; {async_ / one:.2f}x one env, {async_ / pair_:.2f} of the free pair; {_spread(rates['async'])}",
+        ),
+        Figure(
+            "vector.async2_blocking_pixels_steps_per_s",
+            blocking_,
+            "steps/s",
+            f"the same with blocking waits (spin_s=0), the baseline of the polling; {blocking_ / one:.2f}x one env, "
+            f"per round {min(blocking_ratios):.2f}-{max(blocking_ratios):.2f}; {_spread(rates['blocking'])}",
         ),
         Figure(
             "vector.gymnasium_async2_pixels_steps_per_s",

@@ -214,6 +214,7 @@ def make_vector_env(
     autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
     shared_memory: bool = True,
     inline: bool = True,
+    spin_s: float | None = None,
     **env_kwargs,
 ) -> AsyncVectorEnv | InlineAsyncVectorEnv:
     """The ids' vector entry point (`gymnasium.make_vec(id, num_envs)`).
@@ -223,13 +224,21 @@ def make_vector_env(
     while the workers step); `inline=False` gives Gymnasium's `AsyncVectorEnv` with
     num_envs workers. Both return the same results. `env_kwargs` (task_kwargs,
     flat_state, ...) go to every sub-environment; `context` is the workers' start
-    method (spawn: see the module docstring).
+    method (spawn: see the module docstring). `spin_s` is how long the inline env's
+    processes poll before they block (None: 2 ms when every process has a core; 0: never;
+    see rc_testbed/suite/inline_vector.py); Gymnasium's `AsyncVectorEnv` always blocks.
     """
     # The "module:id" form imports this module, and so registers the ids, in each fresh worker.
     make_one = functools.partial(gymnasium.make, f"{__name__}:{env_id(domain, task)}", **env_kwargs)
+    if spin_s and not (inline and num_envs >= 2):
+        raise ValueError("spin_s applies to the inline vector env (inline=True, num_envs >= 2): drop spin_s")
     if inline and num_envs >= 2:
         return InlineAsyncVectorEnv(
-            [make_one] * num_envs, context=context, autoreset_mode=autoreset_mode, shared_memory=shared_memory
+            [make_one] * num_envs,
+            context=context,
+            autoreset_mode=autoreset_mode,
+            shared_memory=shared_memory,
+            spin_s=spin_s,
         )
     return AsyncVectorEnv(
         [make_one] * num_envs, context=context, autoreset_mode=autoreset_mode, shared_memory=shared_memory

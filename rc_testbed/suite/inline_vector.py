@@ -12,19 +12,46 @@ It is a Gymnasium `VectorEnv` with the semantics of the pair it is built from: a
 `SyncVectorEnv` of one env and an `AsyncVectorEnv` of the others, both with the same
 autoreset mode, so observations, rewards, terminations, infos (keys and masks) and
 seeds (`reset(seed=s)` gives sub-environment i the seed s + i) are what an
-`AsyncVectorEnv` of all of them returns. Observations are copies, as there.
+`AsyncVectorEnv` of all of them returns. Observations are copies, as there. Infos are
+batched once, by Gymnasium's own `VectorEnv._add_info` on this env, in sub-environment
+order: each half hands its sub-environments' infos to it at their index in the whole
+(`_JointInfos`), so no half builds a batch of its own to be merged afterwards.
+
+Waiting without sleeping (`spin_s`). A process blocked on a pipe sleeps, and waking it
+costs the waker a scheduler round trip; on a virtual machine, whose idle virtual CPUs
+halt, that wake-up is slow enough to matter at every step (`rc-testbed bench --only
+vector` on the project's 2-core VM, lane_keep with the fisheye, 2 envs: 1.56-1.61x one
+env with blocking waits against 1.66-1.73x with polling ones, same runs). So each side polls its pipe without blocking for up
+to `spin_s` seconds before it blocks as before: a worker after sending its result
+(the next action usually follows within a step), this process after stepping env 0
+(the workers' results usually follow within a step). A wait longer than `spin_s`
+blocks, so an idle vector env burns no CPU beyond it. Spinning pays only when every
+process has a core of its own, so the default (`spin_s=None`) spins 2 ms when
+num_envs is at most the cores this process may run on and not at all otherwise. The
+workers run Gymnasium's own worker loop; only its pipe's `recv` spins first.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Any
+import contextlib
+import functools
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+
+try:  # Gymnasium's worker loop: private, so a release without it falls back to blocking waits.
+    from gymnasium.vector.async_vector_env import _async_worker
+except ImportError:  # pragma: no cover - depends on the installed Gymnasium
+    _async_worker = None  # type: ignore[assignment]
+
+DEFAULT_SPIN_S = 0.002  # longer than one step's bookkeeping between a result and the next action
 
 # Spaces whose batch is one array with the sub-environments on its first axis.
 _ARRAY_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
@@ -66,48 +93,88 @@ def _batch(space: gymnasium.Space, items: list) -> Any:
     return concatenate(space, items, out)
 
 
-def merge_infos(head: dict, n_head: int, tail: dict, n_tail: int) -> dict:
-    """Two vector infos (Gymnasium's `{key: values, "_key": mask}`) -> the info of the joined batch.
-
-    A key only one side has is filled on the other as `VectorEnv._add_info` fills an
-    env without it (zeros of the dtype, or None in object arrays) with its mask False.
-    """
-    keys = dict.fromkeys([*head, *tail])  # head's order, then keys only the tail has
-    out: dict = {}
-    for key in keys:
-        if key.startswith("_") and key[1:] in keys:
-            continue  # a mask: joined with its key
-        a, b = head.get(key), tail.get(key)
-        if isinstance(a, dict) or isinstance(b, dict):
-            out[key] = merge_infos(a or {}, n_head, b or {}, n_tail)
-        else:
-            if a is None:
-                assert b is not None  # the key came from one side
-                a = _filled(b, n_head)
-                dtype = b.dtype
-            else:
-                # Gymnasium types the batch by the first env that has the key (later values are cast).
-                dtype = a.dtype
-                if b is None:
-                    b = _filled(a, n_tail)
-            out[key] = np.concatenate([a, b.astype(dtype, copy=False)])
-        mask_a = head.get(f"_{key}", np.zeros(n_head, dtype=np.bool_))
-        mask_b = tail.get(f"_{key}", np.zeros(n_tail, dtype=np.bool_))
-        out[f"_{key}"] = np.concatenate([mask_a, mask_b])
-    return out
-
-
-def _filled(like: np.ndarray, n: int) -> np.ndarray:
-    if like.dtype == object:
-        return np.full(n, None, dtype=object)
-    return np.zeros((n, *like.shape[1:]), dtype=like.dtype)
-
-
 def _batch_size(batch) -> int:
     """How many items a batch holds (the leading axis of its first array)."""
     while isinstance(batch, dict | tuple):
         batch = next(iter(batch.values())) if isinstance(batch, dict) else batch[0]
     return len(batch)
+
+
+class _JointInfos:
+    """A vector env half whose infos go, while `joint` is set, into the whole env's info dict.
+
+    `joint` is (whole env, its info dict being built, index of this half's first
+    sub-environment): every `_add_info` call of the half becomes the whole env's own
+    call at that index, so the result is what one vector env of all sub-environments
+    batches, masks, dtypes and nested dicts included (Gymnasium's code, not a copy).
+    """
+
+    joint: tuple[gymnasium.vector.VectorEnv, dict, int] | None = None
+
+    def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int) -> dict[str, Any]:
+        if self.joint is None:
+            return super()._add_info(vector_infos, env_info, env_num)  # type: ignore[misc]
+        whole, infos, first = self.joint
+        return whole._add_info(infos, env_info, first + env_num)
+
+
+class _LocalHalf(_JointInfos, SyncVectorEnv):
+    """Sub-environment 0, stepped in this process."""
+
+
+class _RemoteHalf(_JointInfos, AsyncVectorEnv):
+    """Sub-environments 1 to num_envs - 1, in workers; `_add_info` runs here, in step_wait and reset_wait."""
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity where the OS says, else all of them)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_spin_s(spin_s: float | None, num_envs: int) -> float:
+    """Seconds to poll before blocking: `spin_s` itself, or the default for `num_envs` processes."""
+    if spin_s is None:
+        return DEFAULT_SPIN_S if num_envs <= available_cores() else 0.0
+    spin_s = float(spin_s)
+    if not spin_s >= 0:
+        raise ValueError(f"spin_s must be >= 0 seconds (0 never spins), got {spin_s!r}")
+    return spin_s
+
+
+def spin_until_readable(pipes: Sequence, spin_s: float) -> bool:
+    """Poll `pipes` without blocking until each has data or `spin_s` has passed; True if all have."""
+    deadline = time.perf_counter() + spin_s
+    waiting = [pipe for pipe in pipes if pipe is not None and not pipe.closed]
+    while True:
+        waiting = [pipe for pipe in waiting if not pipe.poll(0)]
+        if not waiting:
+            return True
+        if time.perf_counter() >= deadline:
+            return False
+
+
+class SpinningPipe:
+    """A worker's end of its pipe whose `recv` polls for up to `spin_s` before it blocks."""
+
+    def __init__(self, pipe, spin_s: float):
+        self._pipe = pipe
+        self._spin_s = spin_s
+
+    def recv(self):
+        spin_until_readable([self._pipe], self._spin_s)
+        return self._pipe.recv()
+
+    def __getattr__(self, name: str):
+        return getattr(self._pipe, name)  # send, close, poll, ...: the pipe's own
+
+
+def spinning_worker(spin_s: float, index: int, env_fn, pipe, *args) -> None:
+    """Gymnasium's worker loop on a `SpinningPipe` (a spawned worker's target, with spin_s bound)."""
+    assert _async_worker is not None  # only passed as a worker when Gymnasium has one
+    _async_worker(index, env_fn, cast(Any, SpinningPipe(pipe, spin_s)), *args)
 
 
 class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
@@ -119,14 +186,19 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
         context: str | None = "spawn",
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         shared_memory: bool = True,
+        spin_s: float | None = None,
     ):
         if len(env_fns) < 2:
             raise ValueError(f"InlineAsyncVectorEnv needs 2 or more sub-environments, got {len(env_fns)}")
         mode = AutoresetMode(autoreset_mode)
+        self.spin_s = resolve_spin_s(spin_s, len(env_fns))
+        if _async_worker is None:
+            self.spin_s = 0.0  # this Gymnasium has no worker loop to wrap: blocking waits only
+        worker = functools.partial(spinning_worker, self.spin_s) if self.spin_s > 0 else None
         # copy=False: join_batches builds new arrays from both halves, so neither half copies first.
-        self.local = SyncVectorEnv(env_fns[:1], copy=False, autoreset_mode=mode)
-        self.remote = AsyncVectorEnv(
-            env_fns[1:], context=context, autoreset_mode=mode, shared_memory=shared_memory, copy=False
+        self.local = _LocalHalf(env_fns[:1], copy=False, autoreset_mode=mode)
+        self.remote = _RemoteHalf(
+            env_fns[1:], context=context, autoreset_mode=mode, shared_memory=shared_memory, copy=False, worker=worker
         )
         self.num_envs = len(env_fns)
         self.single_observation_space = self.local.single_observation_space
@@ -171,23 +243,27 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
             reset_local, reset_remote = bool(mask[0]), bool(mask[1:].any())
         if reset_remote:
             self.remote.reset_async(seed=seeds[1:], options=remote_options)
+        with self._joint_infos() as infos:
+            try:
+                obs_local = self.local.reset(seed=seeds[:1], options=local_options)[0] if reset_local else None
+            except BaseException:
+                if reset_remote:
+                    self._collect_after_error(self.remote.reset_wait)
+                raise
+            obs_remote = self.remote.reset_wait()[0] if reset_remote else self.remote.observations
+        if obs_local is None:
+            obs_local = self.local._observations
+        return join_batches(self.single_observation_space, obs_local, 1, obs_remote, n_remote), infos
+
+    @contextlib.contextmanager
+    def _joint_infos(self) -> Iterator[dict]:
+        """The info dict both halves batch into while the block runs (see `_JointInfos`)."""
+        infos: dict = {}
+        self.local.joint, self.remote.joint = (self, infos, 0), (self, infos, 1)
         try:
-            if reset_local:
-                obs_local, info_local = self.local.reset(seed=seeds[:1], options=local_options)
-            else:
-                obs_local, info_local = self.local._observations, {}
-        except BaseException:
-            if reset_remote:
-                self._collect_after_error(self.remote.reset_wait)
-            raise
-        if reset_remote:
-            obs_remote, info_remote = self.remote.reset_wait()
-        else:
-            obs_remote, info_remote = self.remote.observations, {}
-        space = self.single_observation_space
-        return join_batches(space, obs_local, 1, obs_remote, n_remote), merge_infos(
-            info_local, 1, info_remote, n_remote
-        )
+            yield infos
+        finally:
+            self.local.joint = self.remote.joint = None
 
     def _reset_mask(self, options: dict[str, Any] | None) -> np.ndarray | None:
         """`options["reset_mask"]`, checked as Gymnasium checks it, or None when not given."""
@@ -215,18 +291,21 @@ class InlineAsyncVectorEnv(gymnasium.vector.VectorEnv):
         n_remote = self.num_envs - 1
         local_actions, remote_actions = split_batch(self.single_action_space, actions, 1)
         self.remote.step_async(remote_actions)  # the workers step while this process steps env 0
-        try:
-            obs_l, rew_l, term_l, trunc_l, info_l = self.local.step(local_actions)
-        except BaseException:
-            self._collect_after_error(self.remote.step_wait)
-            raise
-        obs_r, rew_r, term_r, trunc_r, info_r = self.remote.step_wait()
+        with self._joint_infos() as infos:
+            try:
+                obs_l, rew_l, term_l, trunc_l, _ = self.local.step(local_actions)
+            except BaseException:
+                self._collect_after_error(self.remote.step_wait)
+                raise
+            if self.spin_s > 0:
+                spin_until_readable(self.remote.parent_pipes, self.spin_s)  # then step_wait finds them ready
+            obs_r, rew_r, term_r, trunc_r, _ = self.remote.step_wait()
         return (
             join_batches(self.single_observation_space, obs_l, 1, obs_r, n_remote),
             np.concatenate([rew_l, rew_r]),
             np.concatenate([term_l, term_r]),
             np.concatenate([trunc_l, trunc_r]),
-            merge_infos(info_l, 1, info_r, n_remote),
+            infos,
         )
 
     def render(self):
