@@ -86,6 +86,27 @@ def test_speed_profile_analytic_values():
     assert target_speed(TRACK, entry + 1.0, 0.45, config) < target_speed(TRACK, entry + 1.0, -0.45, config)
 
 
+@pytest.mark.parametrize("track", [TRACK, TrackConfig(straight_x_m=9.0, straight_y_m=3.0, corner_radius_m=1.2)])
+def test_one_point_speed_in_floats_equals_the_array_version_bit_for_bit(track):
+    """The drivers' float path (one point a step) against the vectorised formulas, seams and corners included."""
+    rng = np.random.default_rng(0)
+    config = SpeedProfileConfig(cruise_speed_mps=5.5, a_lat_max_mps2=6.0, decel_mps2=3.5, accel_mps2=4.5)
+    entries = corner_entries(track)
+    corner = 0.5 * np.pi * track.corner_radius_m
+    s_values = [
+        *rng.uniform(-track.length_m, 2 * track.length_m, 300),
+        0.0,
+        track.length_m,
+        *entries,
+        *(entries + corner),
+    ]
+    for s in s_values:
+        for d in (-0.45, 0.0, 0.45, float(rng.uniform(-2, 2))):
+            fast = target_speed(track, float(s), float(d), config)
+            assert type(fast) is float
+            assert fast == float(target_speed(track, np.array(s), np.array(d), config)), (s, d)
+
+
 def test_cosine_lane_change():
     assert cosine_blend([-1.0, 0.0, 0.5, 1.0, 2.0]) == pytest.approx([0.0, 0.0, 0.5, 1.0, 1.0])
     change = LaneChange(start_s_m=TRACK.length_m - 1.0, length_m=4.0, from_m=0.45, to_m=-0.45)

@@ -7,6 +7,7 @@ it can label any state a learner visits (DAgger) or a noisy rollout reaches
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
@@ -60,10 +61,16 @@ class LaneKeeperConfig:
 
     def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfileConfig:
         cruise = self.cruise_speed_mps if cruise_speed_mps is None else cruise_speed_mps
-        return SpeedProfileConfig(cruise, self.a_lat_max_mps2, self.decel_mps2, self.accel_mps2)
+        return _profile_config(cruise, self.a_lat_max_mps2, self.decel_mps2, self.accel_mps2)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@functools.lru_cache(maxsize=256)
+def _profile_config(cruise: float, a_lat_max: float, decel: float, accel: float) -> SpeedProfileConfig:
+    """One frozen config per set of limits: the drivers ask at every step, and building one validates it."""
+    return SpeedProfileConfig(cruise, a_lat_max, decel, accel)
 
 
 def throttle_command(v_target_mps: float, speed_mps: float, top_speed_mps: float, gain_per_mps: float) -> float:

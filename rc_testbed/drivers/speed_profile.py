@@ -30,6 +30,7 @@ It is cached per (layout, lane offset, limits) and interpolated in s.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -63,9 +64,16 @@ def corner_speed(track: TrackConfig, d_m, a_lat_max_mps2: float):
 
 
 def target_speed(track: Track, s_m, d_m, config: SpeedProfileConfig):
-    """Target speed (m/s) at arc length `s_m` (m) on the path at offset `d_m` (m); vectorised."""
+    """Target speed (m/s) at arc length `s_m` (m) on the path at offset `d_m` (m); vectorised.
+
+    Two floats on the rectangle give a float, from the same formulas in `math`
+    (`_rectangle_speed`: a driver asks once a step, where numpy's per-call cost is
+    most of the work); anything else gives an array.
+    """
     if isinstance(track, TrackLayout):
         return _layout_target_speed(track, s_m, d_m, config)
+    if type(s_m) is float and type(d_m) is float:
+        return _rectangle_speed(track, s_m, d_m, config)
     s = np.mod(np.asarray(s_m, dtype=float), track.length_m)
     v_corner = np.broadcast_to(corner_speed(track, d_m, config.a_lat_max_mps2), s.shape)
     corner_length = 0.5 * np.pi * track.corner_radius_m
@@ -80,6 +88,32 @@ def target_speed(track: Track, s_m, d_m, config: SpeedProfileConfig):
         envelope = np.where(inside, v_corner, np.minimum(brake, launch))
         v = np.minimum(v, envelope)
     return v
+
+
+def _rectangle_speed(track: TrackConfig, s_m: float, d_m: float, config: SpeedProfileConfig) -> float:
+    """`target_speed` of one point on the rectangle, operation for operation in floats (equal results:
+    tests/test_drivers_pure.py)."""
+    length = track.length_m
+    s = s_m % length
+    v_corner = math.sqrt(config.a_lat_max_mps2 * max(track.corner_radius_m - d_m, 1e-6))
+    corner_length = 0.5 * math.pi * track.corner_radius_m
+    v = config.cruise_speed_mps
+    for entry in _corner_entries(track):
+        to_entry = (entry - s) % length
+        since_exit = (s - (entry + corner_length)) % length
+        if to_entry > length - corner_length:  # s lies in [entry, exit)
+            envelope = v_corner
+        else:
+            brake = math.sqrt(v_corner * v_corner + 2.0 * config.decel_mps2 * to_entry)
+            launch = math.sqrt(v_corner * v_corner + 2.0 * config.accel_mps2 * since_exit)
+            envelope = min(brake, launch)
+        v = min(v, envelope)
+    return v
+
+
+@functools.lru_cache(maxsize=64)
+def _corner_entries(track: TrackConfig) -> tuple[float, ...]:
+    return tuple(float(entry) for entry in corner_entries(track))
 
 
 def _layout_target_speed(track: TrackLayout, s_m, d_m, config: SpeedProfileConfig):

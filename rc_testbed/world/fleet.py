@@ -51,9 +51,10 @@ class Fleet:
         self.handles: list[CarHandles] = [car_handles(model, i) for i in range(self.n_cars)]
         self.drive = [drive or DriveTrainConfig() for _ in range(self.n_cars)]
         self.floor_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.FLOOR_GEOM)
-        self._geom_owner = np.full(model.ngeom, -1, dtype=int)
+        owner = np.full(model.ngeom, -1, dtype=int)
         for h in self.handles:
-            self._geom_owner[list(h.geom_ids)] = h.index
+            owner[list(h.geom_ids)] = h.index
+        self._geom_owner: list[int] = owner.tolist()  # car index of each geom, -1 for none: plain ints
 
     def apply(
         self, data: mujoco.MjData, index: int, steering: npt.ArrayLike, throttle: npt.ArrayLike
@@ -96,11 +97,16 @@ class Fleet:
     def contacts(self, data: mujoco.MjData) -> list[tuple[int, int]]:
         """Pairs (car, other) in contact now; other is another car's index or -2 for a non-floor object."""
         pairs: set[tuple[int, int]] = set()
-        for k in range(data.ncon):
-            g1, g2 = data.contact.geom1[k], data.contact.geom2[k]
-            if self.floor_geom in (g1, g2):
+        ncon = data.ncon
+        if not ncon:
+            return []
+        # One read of each column: every `data.contact.geom1` builds a new view of the buffer.
+        contact = data.contact
+        owner, floor = self._geom_owner, self.floor_geom
+        for g1, g2 in zip(contact.geom1[:ncon].tolist(), contact.geom2[:ncon].tolist()):
+            if g1 == floor or g2 == floor:
                 continue
-            a, b = self._geom_owner[g1], self._geom_owner[g2]
+            a, b = owner[g1], owner[g2]
             if a >= 0 and b >= 0 and a != b:
                 pairs.add((min(a, b), max(a, b)))
             elif a >= 0 and b < 0:
