@@ -119,6 +119,7 @@ def test_vector_bench_sets_two_workers_against_one_env_in_the_same_run():
     for name in (
         "one_env_pixels_steps_per_s",
         "async2_pixels_steps_per_s",
+        "async2_blocking_pixels_steps_per_s",  # the polling's baseline, same run
         "gymnasium_async2_pixels_steps_per_s",
         "sync2_pixels_steps_per_s",
     ):
