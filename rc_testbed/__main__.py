@@ -1,5 +1,5 @@
 import sys
 
-from rc_testbed.cli import main
+from rc_testbed.cli import run
 
-sys.exit(main())
+sys.exit(run())

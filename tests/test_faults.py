@@ -142,7 +142,9 @@ def test_sigkill_of_collect_ends_its_workers_quietly_and_a_rerun_finishes(tmp_pa
 @pytest.mark.render
 def test_ctrl_c_of_collect_keeps_finished_episodes_and_prints_no_traceback(tmp_path):
     out = tmp_path / "ds"
-    process = _start([*COLLECT, "--out", str(out), "--workers", "2"])
+    # Eight episodes: when the first is on disk, most of the job is still to run (with three the
+    # job could end as the signal arrived, and exit 0).
+    process = _start([*COLLECT[:2], "8", *COLLECT[3:], "--out", str(out), "--workers", "2"])
     _wait_for(lambda: len(finished_episodes(out)) >= 1, 180, "a first finished episode")
     os.killpg(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
@@ -151,6 +153,17 @@ def test_ctrl_c_of_collect_keeps_finished_episodes_and_prints_no_traceback(tmp_p
     assert "finished" in stderr and "kept" in stderr
     for index in finished_episodes(out):
         read_episode(out / "episodes" / f"episode_{index:06d}.h5")
+
+
+def test_a_ctrl_c_after_the_command_returned_ends_quietly_with_its_status():
+    """A Ctrl-C during teardown (a worker pool's finalizer) once the work is done: no traceback."""
+    code = (
+        "import os, signal, sys; import rc_testbed.cli as cli; cli.main = lambda: 0; status = cli.run(); "
+        "os.kill(os.getpid(), signal.SIGINT); print('after the signal'); sys.exit(status)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and "after the signal" in result.stdout, result.stderr
+    assert "KeyboardInterrupt" not in result.stderr
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ import argparse
 import errno
 import importlib
 import pkgutil
+import signal
 import sys
 
 from rc_testbed import logs
@@ -39,6 +40,19 @@ def _add_verbosity(parser: argparse.ArgumentParser) -> None:
         group = sub.add_mutually_exclusive_group()
         group.add_argument("-v", "--verbose", action="store_true", help="also print debugging messages")
         group.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors; no progress bars")
+
+
+def run() -> int:
+    """The console entry point (`rc-testbed`, `python -m rc_testbed`): `main`, then no more Ctrl-C.
+
+    Once the command has returned, its work is done or kept; what is left is the
+    interpreter's teardown (worker pools' finalizers, GL contexts), where a Ctrl-C would
+    print a KeyboardInterrupt traceback from inside a finalizer. So SIGINT is ignored from
+    then on, and the exit status is the command's own.
+    """
+    status = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return status
 
 
 def main(argv: list[str] | None = None) -> int:
