@@ -21,14 +21,15 @@ Waiting without sleeping (`spin_s`). A process blocked on a pipe sleeps, and wak
 costs the waker a scheduler round trip; on a virtual machine, whose idle virtual CPUs
 halt, that wake-up is slow enough to matter at every step (`rc-testbed bench --only
 vector` on the project's 2-core VM, lane_keep with the fisheye, 2 envs: 1.56-1.61x one
-env with blocking waits against 1.66-1.73x with polling ones, same runs). So each side polls its pipe without blocking for up
-to `spin_s` seconds before it blocks as before: a worker after sending its result
-(the next action usually follows within a step), this process after stepping env 0
-(the workers' results usually follow within a step). A wait longer than `spin_s`
-blocks, so an idle vector env burns no CPU beyond it. Spinning pays only when every
-process has a core of its own, so the default (`spin_s=None`) spins 2 ms when
-num_envs is at most the cores this process may run on and not at all otherwise. The
-workers run Gymnasium's own worker loop; only its pipe's `recv` spins first.
+env with blocking waits against 1.66-1.73x with polling ones, same runs). So each side
+polls its pipe without blocking for up to `spin_s` seconds before it blocks as before:
+a worker after sending its result (the next action usually follows within a step),
+this process after stepping env 0 (the workers' results usually follow within a
+step). A wait longer than `spin_s` blocks, so an idle vector env burns no CPU beyond
+it. Spinning pays only when every process has a core of its own, so the default
+(`spin_s=None`) spins 2 ms when num_envs is at most the cores this process may run on
+and not at all otherwise. The workers run Gymnasium's own worker loop; only its pipe's
+`recv` spins first.
 """
 
 from __future__ import annotations
