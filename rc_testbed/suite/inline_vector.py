@@ -20,8 +20,8 @@ order: each half hands its sub-environments' infos to it at their index in the w
 Waiting without sleeping (`spin_s`). A process blocked on a pipe sleeps, and waking it
 costs the waker a scheduler round trip; on a virtual machine, whose idle virtual CPUs
 halt, that wake-up is slow enough to matter at every step (`rc-testbed bench --only
-vector` on the project's 2-core VM, lane_keep with the fisheye, 2 envs: 1.56-1.61x one
-env with blocking waits against 1.66-1.73x with polling ones, same runs). So each side
+vector` on the project's 2-core VM, lane_keep with the fisheye, 2 envs: 1.51-1.61x one
+env with blocking waits against 1.64-1.73x with polling ones, same runs). So each side
 polls its pipe without blocking for up to `spin_s` seconds before it blocks as before:
 a worker after sending its result (the next action usually follows within a step),
 this process after stepping env 0 (the workers' results usually follow within a
