@@ -142,13 +142,21 @@ def test_sigkill_of_collect_ends_its_workers_quietly_and_a_rerun_finishes(tmp_pa
 @pytest.mark.render
 def test_ctrl_c_of_collect_keeps_finished_episodes_and_prints_no_traceback(tmp_path):
     out = tmp_path / "ds"
-    # Eight episodes: when the first is on disk, most of the job is still to run (with three the
-    # job could end as the signal arrived, and exit 0).
-    process = _start([*COLLECT[:2], "8", *COLLECT[3:], "--out", str(out), "--workers", "2"])
+    # A job of minutes (40 x 8 s, as the lock test's): when the first episode is on disk most of it
+    # is still to run, so only the Ctrl-C can end it.
+    long_collection = [*COLLECT[:2], "40", COLLECT[3], "8", *COLLECT[5:], "--out", str(out), "--workers", "2"]
+    process = _start(long_collection)
     _wait_for(lambda: len(finished_episodes(out)) >= 1, 180, "a first finished episode")
     os.killpg(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
+    try:
+        _, stderr = process.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        raise AssertionError("collect was still running 60 s after a Ctrl-C") from None
+    kept = finished_episodes(out)
+    assert process.returncode == 130, (len(kept), stderr)
+    assert len(kept) < 40, "the job finished before the Ctrl-C: it tested nothing"
     assert "Traceback" not in stderr, stderr
     assert "finished" in stderr and "kept" in stderr
     for index in finished_episodes(out):
