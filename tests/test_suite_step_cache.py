@@ -1,6 +1,7 @@
 """Car states are computed once per physical state, and never served stale."""
 
 import numpy as np
+import pytest
 
 from rc_testbed import suite
 from rc_testbed.world.scene import set_car_pose
@@ -20,5 +21,41 @@ def test_a_state_set_by_hand_is_seen_at_once_and_repeated_reads_agree():
         env.step(np.array([0.0, 0.5]))
         assert physics.car_states()[0].x_m != moved.x_m
         assert physics.car_states() == physics.fleet.states(physics.data.ptr)
+    finally:
+        env.close()
+
+
+def test_contacts_are_read_once_per_state_and_follow_a_state_set_by_hand():
+    env = suite.load("track", "overtake_straight", task_kwargs={"random": 0})
+    try:
+        env.reset()
+        physics = env.physics
+        assert physics.contacts() == []
+        # Car 0 dropped onto car 1 (same time, new pose): the next read must see the touch.
+        other = physics.car_states()[1]
+        set_car_pose(physics.model.ptr, physics.data.ptr, 0, other.x_m + 0.2, other.y_m, other.yaw_rad)
+        import mujoco
+
+        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+        assert physics.contacts() == [(0, 1)]
+        assert physics.contacts() is not physics.contacts()  # callers get their own list
+        assert physics.contacts() == physics.fleet.contacts(physics.data.ptr)
+    finally:
+        env.close()
+
+
+def test_an_invalid_physics_state_still_raises_dm_controls_physics_error():
+    from dm_control.rl.control import PhysicsError
+
+    env = suite.load("track", "lane_keep", task_kwargs={"random": 0})
+    try:
+        env.reset()
+        env.physics.data.qvel[:] = np.nan  # MuJoCo warns (bad qvel) and resets the data
+        with pytest.raises(PhysicsError, match="Physics state is invalid. Warning"):
+            env.physics.step(20)
+        env.reset()
+        env.physics.data.qvel[:] = np.nan
+        with env.physics.suppress_physics_errors():
+            env.physics.step(20)  # logged, not raised: dm_control's contract
     finally:
         env.close()

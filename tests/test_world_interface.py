@@ -65,6 +65,15 @@ def test_frame_age_and_compute_jitter_stay_in_their_ranges():
     assert d.std() > 0.002  # it jitters
 
 
+def test_delay_draws_are_numpys_uniform_draws_bit_for_bit():
+    # The draws are made with `random()`, scaled as `uniform` scales them: the same delays as before.
+    mine, theirs = np.random.default_rng(7), np.random.default_rng(7)
+    for _ in range(500):
+        age = PAPER.readout_s + theirs.uniform(0.0, PAPER.frame_period_s)
+        jitter = theirs.uniform(-1.0, 1.0) * PAPER.compute_jitter_s
+        assert draw_delay_s(PAPER, mine) == age + PAPER.compute_s + jitter + PAPER.transport_s
+
+
 def test_esc_needs_neutral_between_brake_and_reverse():
     state = "forward"
     out, state = esc_output(0.5, state, 0.05, True)
@@ -197,6 +206,44 @@ def test_splitting_the_control_step_at_events_changes_no_trajectory(monkeypatch)
         return env.physics.data.qpos.copy()
 
     np.testing.assert_array_equal(run(False), run(True))
+
+
+def test_one_mujoco_call_per_chunk_is_dm_controls_own_step_bit_for_bit(monkeypatch):
+    """RCPhysics runs a control step's chunks as whole `mj_step`s between one `mj_step2` and one
+    `mj_step1`; dm_control's legacy step, chunk by chunk, is the reference."""
+    from dm_control import mujoco as dm_mujoco
+
+    from rc_testbed.suite.physics import RCPhysics
+
+    def dm_control_chunks(self, nstep, dt):
+        remaining = nstep
+        while remaining:
+            now = self.data.time
+            next_event = self._apply_due(now)
+            chunk = remaining
+            if next_event != math.inf:
+                chunk = min(remaining, max(1, math.ceil((next_event - now) / dt - 1e-6)))
+            dm_mujoco.Physics._step_with_up_to_date_position_velocity(self, chunk)
+            remaining -= chunk
+
+    def run(reference):
+        if reference:
+            monkeypatch.setattr(RCPhysics, "_step_chunks", dm_control_chunks)
+        env = suite.load("track", "overtake_straight", task_kwargs={"random": 5, "randomization": True})
+        env.reset()
+        rng = np.random.default_rng(1)
+        seen = []
+        for _ in range(60):
+            env.step(rng.uniform(-1, 1, 2))
+            d = env.physics.data
+            seen.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.xpos.copy(), env.physics.contacts()))
+        monkeypatch.undo()
+        return seen
+
+    for ours, theirs in zip(run(False), run(True)):
+        for a, b in zip(ours[:4], theirs[:4]):
+            np.testing.assert_array_equal(a, b)
+        assert ours[4] == theirs[4]
 
 
 def test_every_task_defaults_to_the_paper_interface_for_every_car():

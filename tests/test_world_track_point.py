@@ -57,3 +57,42 @@ def test_project_and_centerline_points_equal_the_array_versions(track):
         for d in (-0.4, 0.0, 0.3):
             expected = [float(v) for v in centerline(track, s, d)]
             assert centerline_point(track, float(s), d) == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize("track", TRACKS)
+def test_projecting_onto_the_candidate_pieces_equals_projecting_onto_all_nine_bit_for_bit(track):
+    from rc_testbed.world.track_point import _nearest, _pieces, project_point
+
+    rng = np.random.default_rng(3)
+    a, b = track.straight_x_m / 2, track.straight_y_m / 2
+    points = [(x, y) for x, y, _ in _poses(track, rng)]
+    # On and a hair beside every border of the candidate regions, near and far away: the ties.
+    for edge_x in (-a, 0.0, a):
+        for offset in (0.0, 1e-12, -1e-12, 1e-7, -1e-7, 1e-3, -1e-3):
+            points += [(edge_x + offset, y) for y in np.linspace(-60, 60, 41)]
+    for edge_y in (-b, b):
+        for offset in (0.0, 1e-12, -1e-12, 1e-7, -1e-7, 1e-3, -1e-3):
+            points += [(x, edge_y + offset) for x in np.linspace(-60, 60, 41)]
+    points += [tuple(p) for p in rng.uniform(-400, 400, (2000, 2))]
+    for x, y in points:
+        x, y = float(x), float(y)
+        s, d = _nearest(_pieces(track), track.corner_radius_m, x, y)
+        assert project_point(track, x, y) == (s % track.length_m, d), (x, y)
+
+
+def test_one_cars_progress_and_lane_tests_in_floats_equal_the_array_versions_bit_for_bit():
+    from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta, progress_delta_m
+
+    track = TRACKS[0]
+    rng = np.random.default_rng(4)
+    s_prev, s_now = rng.uniform(0, track.length_m, (2, 3000))
+    s_now[:20] = s_prev[:20]  # no move
+    s_now[20:40] = (s_prev[20:40] + 0.5 * track.length_m) % track.length_m  # half a lap
+    expected = progress_delta(track, s_prev, s_now)
+    got = [progress_delta_m(track, float(p), float(n)) for p, n in zip(s_prev, s_now)]
+    np.testing.assert_array_equal(got, expected)
+    for d in rng.uniform(-2, 2, 2000).tolist() + [0.45, -0.45, 0.9, -0.9, 1.05]:
+        assert on_track(track, d, 0.15) == bool(on_track(track, np.array(d), 0.15))
+        assert isinstance(on_track(track, d), bool)
+        for lane in LANES:
+            assert in_lane(track, d, lane, 0.15) == bool(in_lane(track, np.array([d]), lane, 0.15)[0])

@@ -99,19 +99,17 @@ class LaneKeeper:
         c = self.config
         ref = self.lane_offset_m if reference is None else reference
         ax, ay = pp.rear_axle(ego.x_m, ego.y_m, ego.yaw_rad, c.rear_axle_offset_m)
-        s_axle, _ = project_point(self.track, float(ax), float(ay))
-        lookahead = float(
-            pp.lookahead_distance(
-                ego.speed_mps, c.lookahead_base_m, c.lookahead_gain_s, c.lookahead_min_m, c.lookahead_max_m
-            )
+        s_axle, _ = project_point(self.track, ax, ay)
+        lookahead = pp.lookahead_distance(
+            ego.speed_mps, c.lookahead_base_m, c.lookahead_gain_s, c.lookahead_min_m, c.lookahead_max_m
         )
-        s_goal = float(s_axle) + lookahead
+        s_goal = s_axle + lookahead
         d_goal = float(ref(s_goal)) if callable(ref) else float(ref)
         gx, gy, _, _ = centerline_point(self.track, s_goal, d_goal)
         lx, ly = pp.to_car_frame(gx, gy, ax, ay, ego.yaw_rad)
         kappa_max = c.steer_a_lat_max_mps2 / max(ego.speed_mps, 1.0) ** 2
-        kappa = np.clip(pp.pursuit_curvature(lx, ly), -kappa_max, kappa_max)
-        return float(pp.curvature_to_steering(kappa, c.wheelbase_m, c.max_steer_rad))
+        kappa = min(kappa_max, max(-kappa_max, pp.pursuit_curvature(lx, ly)))
+        return pp.curvature_to_steering(kappa, c.wheelbase_m, c.max_steer_rad)
 
     def target_speed(
         self, ego: CarState, profile_offset_m: float | None = None, cruise_speed_mps: float | None = None

@@ -9,37 +9,42 @@ circle is delta = atan(wheelbase * kappa).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+# Floats in, floats out: a scripted driver calls these at every control step, where numpy's
+# per-call cost on one number was most of the driver's time. (numpy's arctan is kept: it and
+# math's differ in the last bit, and the drivers' commands stay as they were.)
 
 
 def rear_axle(x_m: float, y_m: float, yaw_rad: float, rear_offset_m: float) -> tuple[float, float]:
     """World position of the rear axle, `rear_offset_m` behind the chassis origin."""
-    return x_m - rear_offset_m * np.cos(yaw_rad), y_m - rear_offset_m * np.sin(yaw_rad)
+    return x_m - rear_offset_m * math.cos(yaw_rad), y_m - rear_offset_m * math.sin(yaw_rad)
 
 
 def to_car_frame(px: float, py: float, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float]:
     """A world point (m) in the frame of a car at (x, y, yaw): +x forward, +y left."""
     dx, dy = px - x_m, py - y_m
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def pursuit_curvature(goal_x_m, goal_y_m):
+def pursuit_curvature(goal_x_m: float, goal_y_m: float) -> float:
     """Curvature (1/m, positive left) of the arc from the origin, tangent to +x, through the goal.
 
     kappa = 2 y / (x^2 + y^2). A goal at the origin gives 0.
     """
-    goal_x_m, goal_y_m = np.asarray(goal_x_m, dtype=float), np.asarray(goal_y_m, dtype=float)
-    dist2 = goal_x_m**2 + goal_y_m**2
-    return np.where(dist2 > 1e-12, 2.0 * goal_y_m / np.maximum(dist2, 1e-12), 0.0)
+    dist2 = goal_x_m * goal_x_m + goal_y_m * goal_y_m
+    return 2.0 * goal_y_m / dist2 if dist2 > 1e-12 else 0.0
 
 
-def curvature_to_steering(curvature_1pm, wheelbase_m: float, max_steer_rad: float):
+def curvature_to_steering(curvature_1pm: float, wheelbase_m: float, max_steer_rad: float) -> float:
     """Normalised steering in [-1, 1] for a path curvature (1/m): atan(L kappa) / max_steer."""
-    delta = np.arctan(wheelbase_m * np.asarray(curvature_1pm, dtype=float))
-    return np.clip(delta / max_steer_rad, -1.0, 1.0)
+    delta = float(np.arctan(wheelbase_m * curvature_1pm))
+    return min(1.0, max(-1.0, delta / max_steer_rad))
 
 
-def lookahead_distance(speed_mps, base_m: float, gain_s: float, min_m: float, max_m: float):
+def lookahead_distance(speed_mps: float, base_m: float, gain_s: float, min_m: float, max_m: float) -> float:
     """Speed-dependent lookahead (m): base + gain * |v|, clipped to [min, max]."""
-    return np.clip(base_m + gain_s * np.abs(np.asarray(speed_mps, dtype=float)), min_m, max_m)
+    return min(max_m, max(min_m, base_m + gain_s * abs(speed_mps)))

@@ -41,7 +41,7 @@ from rc_testbed.suite.physics import RCPhysics
 from rc_testbed.suite.randomization import RandomizationConfig, randomize
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M, CarState
 from rc_testbed.world.interface import DEFAULT_PROFILE, InterfaceProfile, get_profile
-from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta
+from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta_m
 
 if TYPE_CHECKING:
     from rc_testbed.drivers.base import Driver
@@ -90,7 +90,7 @@ class RCTask(base.Task):
         self.progress_m = np.zeros(n_cars)
         self.top_speed_mps = np.zeros(n_cars)
         self.applied_commands = np.zeros((n_cars, 2))
-        self._last_s = np.zeros(n_cars)
+        self._last_s: list[float] = [0.0] * n_cars
         self._drivers: dict[int, Driver] = {}
         self._renderer: FisheyeRenderer | None = None
         self._nominal: dict[str, Any] | None = None
@@ -137,10 +137,10 @@ class RCTask(base.Task):
 
     def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> np.ndarray:
         """Signed distance (m) each car gained this step; along the track, safe at the lap wrap."""
-        s_now = np.array([s.s_m for s in states])
-        delta = progress_delta(physics.track, self._last_s, s_now)
+        track, last = physics.track, self._last_s
+        s_now = [s.s_m for s in states]
         self._last_s = s_now
-        return delta
+        return np.array([progress_delta_m(track, prev, now) for prev, now in zip(last, s_now)])
 
     def zero_reward_terms(self) -> dict[str, float]:
         return _zero_terms()
@@ -184,7 +184,7 @@ class RCTask(base.Task):
         self.place_cars(physics)
         mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
         states = self.car_states(physics)
-        self._last_s = np.array([s.s_m for s in states])
+        self._last_s = [s.s_m for s in states]
         self.progress_m[:] = 0.0
         self.top_speed_mps[:] = 0.0
         self.applied_commands[:] = 0.0
@@ -235,7 +235,10 @@ class RCTask(base.Task):
         states = self.car_states(physics)
         delta = self.progress_delta(physics, states)
         self.progress_m += delta
-        self.top_speed_mps = np.maximum(self.top_speed_mps, [s.speed_mps for s in states])
+        top = self.top_speed_mps
+        for car, state in enumerate(states):
+            if state.speed_mps > top[car]:
+                top[car] = state.speed_mps
         contacts = physics.contacts()
         self.after_physics(physics, states, contacts)
         status = self.check_failure(physics, states) or self.check_outcome(physics, states)
@@ -305,7 +308,7 @@ def _relative_others(physics: RCPhysics, ego: CarState, others: list[CarState]) 
     """Per other car: arc-length gap ahead of the ego (m, signed), its lateral offset, speed, relative yaw."""
     rows = []
     for other in others:
-        gap = float(progress_delta(physics.track, ego.s_m, other.s_m))
+        gap = progress_delta_m(physics.track, ego.s_m, other.s_m)
         yaw = float(np.angle(np.exp(1j * (other.yaw_rad - ego.yaw_rad))))
         rows.append([gap, other.lateral_m, other.speed_mps, yaw])
     return np.array(rows, dtype=np.float64).reshape(len(others), 4)

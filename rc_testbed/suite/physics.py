@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
+from dm_control.rl.control import PhysicsError
 
 from rc_testbed.world.commands import DriveTrainConfig
 from rc_testbed.world.contact_watch import ContactWatch
@@ -25,6 +27,8 @@ class RCPhysics(dm_mujoco.Physics):
     _touched: set[tuple[int, int]]
     _states_key: tuple[float, bytes, bytes] | None  # the physical state `_states` were computed for
     _states: list[CarState]
+    _contacts_key: tuple[float, bytes, bytes] | None  # likewise for `_contacts`
+    _contacts: list[tuple[int, int]]
 
     @classmethod
     def from_scene(cls, model: mujoco.MjModel, track: Track) -> RCPhysics:
@@ -38,8 +42,8 @@ class RCPhysics(dm_mujoco.Physics):
             model, [h.body_id for h in fleet.handles], [h.geom_ids for h in fleet.handles], fleet.floor_geom
         )
         physics._touched = set()
-        physics._states_key = None
-        physics._states = []
+        physics._states_key = physics._contacts_key = None
+        physics._states, physics._contacts = [], []
         return physics
 
     def start_interfaces(self, profile: InterfaceProfile, rng: np.random.Generator) -> None:
@@ -92,40 +96,95 @@ class RCPhysics(dm_mujoco.Physics):
         it), so the physics between events runs in one MuJoCo call.
         """
         self._touched = set()
-        dt = float(self.model.opt.timestep)
-        watch = self.contact_watch.in_reach(self.data.ptr, nstep * dt)
-        # dm_control's step, chunk by chunk, with its invalid-state check once per control step:
-        # the same MuJoCo calls in the same order (the physics is bit for bit the same), without
-        # its context manager's numpy work at every physics step of a watched approach.
-        with self.check_invalid_state():
-            self._step_chunks(nstep, dt, watch)
+        self._states_key = self._contacts_key = None
+        model, data = self.model.ptr, self.data.ptr
+        dt = model.opt.timestep
+        watch = self.contact_watch.in_reach(data, nstep * dt)
+        # dm_control's step, with its invalid-state check once per control step: the same MuJoCo
+        # calls in the same order (the physics is bit for bit the same), without its context
+        # manager's numpy work at every physics step of a watched approach.
+        warnings_before = self._warnings.tolist()
+        if watch:
+            self._step_watched(nstep)
+        else:
+            self._step_chunks(nstep, dt)
+        if self._warnings.tolist() != warnings_before:
+            self._report_new_warnings(warnings_before)
 
-    def _step_chunks(self, nstep: int, dt: float, watch: bool) -> None:
+    def _report_new_warnings(self, before: list[int]) -> None:
+        """What dm_control's `check_invalid_state` does on exit: raise (or log) MuJoCo's new warnings."""
+        counts = self._warnings.tolist()
+        new = [name for name, b, a in zip(mujoco.mjtWarning.__members__, before, counts) if a > b]
+        if not new:
+            return
+        message = f"Physics state is invalid. Warning(s) raised: {', '.join(new)}"
+        if self._warnings_cause_exception:
+            raise PhysicsError(message)
+        logging.warning(message)
+
+    def _apply_due(self, now: float) -> float:
+        """Apply what every car's interface has due at a physics step starting at `now`; the next event (s)."""
+        next_event = math.inf
+        data = self.data.ptr
+        for interface in self.interfaces:
+            interface.apply_due(data, now)
+            next_event = min(next_event, interface.next_event_s())
+        return next_event
+
+    def _step_chunks(self, nstep: int, dt: float) -> None:
+        """Physics from event to event, one MuJoCo call per chunk.
+
+        dm_control's legacy step (`mj_step2`, then `mj_step` for the rest, then `mj_step1` so
+        positions and contacts describe the new state) per chunk would run one `mj_step1` too
+        many at every event inside the step: a command or a servo ramp written between one
+        step's halves acts as it would before a whole `mj_step`, because `mj_step1` reads
+        neither `ctrl` nor `act`. So the first half is finished once, the chunks run whole
+        steps, and the new state's first half is computed once at the end (tests pin this
+        to dm_control's own step bit for bit).
+        """
+        model, data = self.model.ptr, self.data.ptr
+        legacy = self.legacy_step
+        # As dm_control: with RK4 the last step's first half is not reused, only recomputed after.
+        first = legacy and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
         remaining = nstep
         while remaining:
-            now = float(self.data.time)
-            next_event = math.inf
-            for interface in self.interfaces:
-                interface.apply_due(self.data, now)
-                next_event = min(next_event, interface.next_event_s())
-            # A car near another can touch it and bounce clear within a control step: then
-            # one physics step at a time, so every touch is seen.
-            if watch:
-                chunk = 1
-            elif next_event == math.inf:
+            now = data.time
+            next_event = self._apply_due(now)
+            if next_event == math.inf:
                 chunk = remaining
             else:
                 chunk = min(remaining, max(1, math.ceil((next_event - now) / dt - 1e-6)))
-            if self.legacy_step:
-                self._step_with_up_to_date_position_velocity(chunk)
+            if first:
+                mujoco.mj_step2(model, data)  # the step whose first half ended the last step
+                if chunk > 1:
+                    mujoco.mj_step(model, data, chunk - 1)
             else:
-                mujoco.mj_step(self.model.ptr, self.data.ptr, chunk)
+                mujoco.mj_step(model, data, chunk)
+            first = False
             remaining -= chunk
-            if watch:
-                self._touched.update(self.fleet.contacts(self.data.ptr))
+        if legacy:
+            mujoco.mj_step1(model, data)
+
+    def _step_watched(self, nstep: int) -> None:
+        """One physics step at a time, its contacts kept: a car near another can touch it and bounce
+        clear within a control step, so every touch is seen."""
+        model, data = self.model.ptr, self.data.ptr
+        split = self.legacy_step and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        for _ in range(nstep):
+            self._apply_due(data.time)
+            if split:
+                mujoco.mj_step2(model, data)
+                mujoco.mj_step1(model, data)
+            elif self.legacy_step:
+                mujoco.mj_step(model, data)
+                mujoco.mj_step1(model, data)
+            else:
+                mujoco.mj_step(model, data)
+            self._touched.update(self.fleet.contacts(data))
 
     def reset(self, keyframe_id=None) -> None:
         self._touched = set()
+        self._states_key = self._contacts_key = None
         self.interfaces = []  # commands of a previous episode never reach this one
         super().reset(keyframe_id)
 
@@ -140,23 +199,31 @@ class RCPhysics(dm_mujoco.Physics):
     def car_state(self, index: int) -> CarState:
         return self.fleet.state(self.data.ptr, index)
 
+    def _state_key(self) -> tuple[float, bytes, bytes]:
+        data = self.data.ptr
+        return (data.time, data.qpos.tobytes(), data.qvel.tobytes())
+
     def car_states(self) -> list[CarState]:
         """Every car's state now. A task asks two or three times per control step (its update, the
         observation, the drivers): computed once per physical state, recognised by its time, qpos and
         qvel, so a state set by hand (a reset, a placed car) is never served stale."""
-        data = self.data
-        key = (float(data.time), data.qpos.tobytes(), data.qvel.tobytes())
+        key = self._state_key()
         if key != self._states_key:
-            self._states_key, self._states = key, self.fleet.states(data.ptr)
+            self._states_key, self._states = key, self.fleet.states(self.data.ptr)
         return list(self._states)
 
     def contacts(self) -> list[tuple[int, int]]:
         """Pairs in contact now or at any physics step of the last `step` call.
 
         (car, car), or (car, -2) for a car touching a non-floor object. Brief touches
-        inside a control step count: see world/contact_watch.py.
+        inside a control step count: see world/contact_watch.py. Computed once per
+        physical state, as `car_states`.
         """
-        return sorted(self._touched.union(self.fleet.contacts(self.data.ptr)))
+        key = self._state_key()
+        if key != self._contacts_key:
+            self._contacts_key = key
+            self._contacts = sorted(self._touched.union(self.fleet.contacts(self.data.ptr)))
+        return list(self._contacts)
 
     def car_qpos(self, index: int) -> np.ndarray:
         h = self.fleet.handles[index]

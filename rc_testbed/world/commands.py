@@ -20,6 +20,7 @@ naming the car and the field.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -50,30 +51,41 @@ class DriveTrainConfig:
 
 def validate_command(steering: npt.ArrayLike, throttle: npt.ArrayLike, car: str = "car") -> tuple[float, float]:
     """Clip a command to [-1, 1]; raise CommandError on NaN/inf or non-scalars."""
-    values: list[float] = []
-    for field, value in (("steering", steering), ("throttle", throttle)):
+    return _valid_scalar(steering, "steering", car), _valid_scalar(throttle, "throttle", car)
+
+
+def _valid_scalar(value: npt.ArrayLike, field: str, car: str) -> float:
+    # A float (numpy's float64 is one) needs no array: every car's command passes here each step.
+    if isinstance(value, float):
+        scalar = float(value)
+    else:
         array = np.asarray(value, dtype=float)
         if array.shape not in ((), (1,)):
             raise CommandError(f"{car}: {field} must be a scalar, got shape {array.shape}")
         scalar = float(array.reshape(()))
-        if not np.isfinite(scalar):
-            raise CommandError(f"{car}: {field} is {scalar!r}; commands must be finite numbers in [-1, 1]")
-        values.append(min(1.0, max(-1.0, scalar)))
-    return values[0], values[1]
+    if not math.isfinite(scalar):
+        raise CommandError(f"{car}: {field} is {scalar!r}; commands must be finite numbers in [-1, 1]")
+    return min(1.0, max(-1.0, scalar))
 
 
-def ackermann_angles(
-    delta_rad: npt.ArrayLike, wheelbase_m: float, track_width_m: float
-) -> tuple[np.ndarray, np.ndarray]:
+def ackermann_angles(delta_rad: float, wheelbase_m: float, track_width_m: float) -> tuple[float, float]:
     """(left, right) front wheel angles (rad) for a virtual bicycle angle `delta_rad`.
 
     Both wheels' axles then meet the rear axle's line at one point, so neither
-    tyre scrubs at low speed: cot(outer) - cot(inner) = W / L.
+    tyre scrubs at low speed: cot(outer) - cot(inner) = W / L. (numpy's tan and
+    arctan, not math's: they differ in the last bit, and the simulation stays as
+    it was.)
     """
-    t = np.tan(np.asarray(delta_rad, dtype=float))
-    left = np.arctan(wheelbase_m * t / (wheelbase_m - 0.5 * track_width_m * t))
-    right = np.arctan(wheelbase_m * t / (wheelbase_m + 0.5 * track_width_m * t))
+    t = float(np.tan(delta_rad))
+    left = float(np.arctan(wheelbase_m * t / (wheelbase_m - 0.5 * track_width_m * t)))
+    right = float(np.arctan(wheelbase_m * t / (wheelbase_m + 0.5 * track_width_m * t)))
     return left, right
+
+
+def wheel_speed_rad_s(throttle: float, config: DriveTrainConfig) -> float:
+    """Commanded wheel speed of a validated throttle: forward at full scale, reverse slower."""
+    scale = 1.0 if throttle >= 0 else config.reverse_fraction
+    return throttle * scale * config.max_wheel_speed_rad_s * config.motor_gain
 
 
 def command_to_ctrl(steering: float, throttle: float, config: DriveTrainConfig) -> np.ndarray:
@@ -83,8 +95,7 @@ def command_to_ctrl(steering: float, throttle: float, config: DriveTrainConfig) 
     """
     delta = steering * config.max_steer_rad + config.steering_trim_rad
     left, right = ackermann_angles(delta, config.wheelbase_m, config.track_width_m)
-    scale = 1.0 if throttle >= 0 else config.reverse_fraction
-    wheel_speed = throttle * scale * config.max_wheel_speed_rad_s * config.motor_gain
+    wheel_speed = wheel_speed_rad_s(throttle, config)
     return np.array([left, right, wheel_speed, wheel_speed, wheel_speed, wheel_speed])
 
 

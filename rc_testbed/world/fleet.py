@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from rc_testbed.world import names
 from rc_testbed.world.commands import DriveTrainConfig, command_to_ctrl, validate_command
-from rc_testbed.world.scene import CarHandles, car_forward_speed, car_handles, car_pose, count_cars
+from rc_testbed.world.scene import CarHandles, car_handles, car_pose, count_cars, forward_speed
 from rc_testbed.world.track import Track
 from rc_testbed.world.track_point import pose_coordinates
 
@@ -76,15 +76,17 @@ class Fleet:
     def state(self, data: mujoco.MjData, index: int) -> CarState:
         h = self.handles[index]
         x, y, yaw = car_pose(data, h)
+        a = h.qvel_adr
+        # Free-joint velocity: linear in the world frame, angular in the body frame (z is yaw rate on flat ground).
+        vx, vy, _, _, _, yaw_rate = data.qvel[a : a + 6].tolist()
         s, d, heading_error, curvature = pose_coordinates(self.track, x, y, yaw)
         return CarState(
             index=index,
             x_m=x,
             y_m=y,
             yaw_rad=yaw,
-            speed_mps=car_forward_speed(data, h),
-            # Free-joint angular velocity is in the body frame; z is yaw rate on flat ground.
-            yaw_rate_rad_s=float(data.qvel[h.qvel_adr + 5]),
+            speed_mps=forward_speed(vx, vy, yaw),
+            yaw_rate_rad_s=yaw_rate,
             s_m=s,
             lateral_m=d,
             heading_error_rad=heading_error,

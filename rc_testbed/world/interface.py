@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from rc_testbed.world.commands import DriveTrainConfig, ackermann_angles, command_to_ctrl, validate_command
+from rc_testbed.world.commands import DriveTrainConfig, ackermann_angles, validate_command, wheel_speed_rad_s
 
 if TYPE_CHECKING:
     import mujoco
@@ -178,8 +178,10 @@ def get_profile(value: InterfaceProfile | str | dict[str, Any], mean_delay_s: fl
 # ----- pure parts ----------------------------------------------------------------
 def draw_delay_s(profile: InterfaceProfile, rng: np.random.Generator) -> float:
     """Frame age + compute + transport of one command (s), before the wait for a PWM pulse."""
-    age = profile.readout_s + (rng.uniform(0.0, profile.frame_period_s) if profile.camera_fps > 0 else 0.0)
-    jitter = rng.uniform(-1.0, 1.0) * profile.compute_jitter_s if profile.compute_jitter_s > 0 else 0.0
+    # `random()` scaled as `uniform(low, high)` does it (low + (high - low) * u): the same draws, bit
+    # for bit, at a third of the cost of a call per car per step.
+    age = profile.readout_s + (profile.frame_period_s * rng.random() if profile.camera_fps > 0 else 0.0)
+    jitter = (-1.0 + 2.0 * rng.random()) * profile.compute_jitter_s if profile.compute_jitter_s > 0 else 0.0
     return age + profile.compute_s + jitter + profile.transport_s
 
 
@@ -270,8 +272,10 @@ class CarInterface:
         drive_throttle, self.esc_state = esc_output(
             throttle, self.esc_state, self.profile.esc_neutral_band, self.profile.esc_double_tap_reverse
         )
-        ctrl = command_to_ctrl(steering, drive_throttle, self.drive)
-        data.ctrl[list(self.handles.actuator_ids[2:])] = ctrl[2:]
+        wheel_speed = wheel_speed_rad_s(drive_throttle, self.drive)
+        ctrl = data.ctrl
+        for actuator in self.handles.actuator_ids[2:]:
+            ctrl[actuator] = wheel_speed
         target = steering * self.drive.max_steer_rad + self.drive.steering_trim_rad
         origin = self._current_virtual(now_s)
         steps = ramp_steps(origin, target, self.profile.servo_slew_rad_s, self.dt_s)
@@ -303,5 +307,6 @@ class CarInterface:
         left, right = ackermann_angles(virtual_rad, self.drive.wheelbase_m, self.drive.track_width_m)
         act = self.handles.steer_act_adr
         data.act[act[0]], data.act[act[1]] = left, right
-        data.ctrl[list(self.handles.actuator_ids[:2])] = 0.0
+        ctrl, ids = data.ctrl, self.handles.actuator_ids
+        ctrl[ids[0]] = ctrl[ids[1]] = 0.0
         self.ramp_end_s = math.inf

@@ -10,7 +10,6 @@ functions; the simulator supplies the in-flight commands.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Iterable
 
@@ -64,15 +63,15 @@ def with_pose(
 ) -> CarState:
     """`state` moved to a new pose, its track coordinates recomputed."""
     s, d, heading_error, curvature = pose_coordinates(track, x_m, y_m, yaw_rad)
-    yaw = float(np.angle(np.exp(1j * yaw_rad)))
-    return dataclasses.replace(
-        state,
+    return CarState(
+        index=state.index,
         x_m=float(x_m),
         y_m=float(y_m),
-        yaw_rad=yaw,
+        yaw_rad=float(np.angle(np.exp(1j * yaw_rad))),
+        speed_mps=state.speed_mps,
+        yaw_rate_rad_s=state.yaw_rate_rad_s if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
         s_m=s,
         lateral_m=d,
         heading_error_rad=heading_error,
         curvature_1pm=curvature,
-        yaw_rate_rad_s=state.yaw_rate_rad_s if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
     )

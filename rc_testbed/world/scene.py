@@ -224,14 +224,20 @@ def set_car_pose(
 
 def car_pose(data: mujoco.MjData, handles: CarHandles) -> tuple[float, float, float]:
     """World (x, y, yaw) of a car's chassis."""
-    q = data.qpos[handles.qpos_adr : handles.qpos_adr + 7]
-    w, qx, qy, qz = q[3:7]
-    yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return float(q[0]), float(q[1]), float(yaw)
+    a = handles.qpos_adr
+    x, y, _, w, qx, qy, qz = data.qpos[a : a + 7].tolist()  # floats: one read, no numpy scalars
+    yaw = float(np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)))
+    return x, y, yaw
+
+
+def forward_speed(vx: float, vy: float, yaw: float) -> float:
+    """A world-frame velocity's component along the heading `yaw` (m/s)."""
+    return float(vx * np.cos(yaw) + vy * np.sin(yaw))
 
 
 def car_forward_speed(data: mujoco.MjData, handles: CarHandles) -> float:
     """Chassis velocity along its heading (m/s, negative when reversing)."""
     _, _, yaw = car_pose(data, handles)
-    vx, vy = data.qvel[handles.qvel_adr : handles.qvel_adr + 2]
-    return float(vx * np.cos(yaw) + vy * np.sin(yaw))
+    a = handles.qvel_adr
+    vx, vy = data.qvel[a : a + 2].tolist()
+    return forward_speed(vx, vy, yaw)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Any, cast
+from typing import Any, cast, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -246,21 +246,43 @@ def progress_delta(track: Track, s_prev: npt.ArrayLike, s_now: npt.ArrayLike) ->
     return delta
 
 
+def progress_delta_m(track: Track, s_prev: float, s_now: float) -> float:
+    """`progress_delta` of one car in floats (Python's % and numpy's mod agree bit for bit)."""
+    length = track.length_m
+    half = 0.5 * length
+    return (s_now - s_prev + half) % length - half
+
+
 def gap_ahead(track: Track, s_from: npt.ArrayLike, s_to: npt.ArrayLike) -> np.ndarray:
     """Arc length (m) from `s_from` forward to `s_to`, in [0, length)."""
     gap: np.ndarray = np.mod(np.asarray(s_to) - np.asarray(s_from), track.length_m)
     return gap
 
 
-def in_lane(track: Track, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> np.ndarray:
-    """True where a car centred at offset `d` lies wholly inside `lane`."""
+@overload
+def in_lane(track: Track, d: float, lane: int, car_half_width_m: float = 0.0) -> bool: ...
+@overload
+def in_lane(track: Track, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> np.ndarray: ...
+def in_lane(track: Track, d: npt.ArrayLike, lane: int, car_half_width_m: float = 0.0) -> bool | np.ndarray:
+    """True where a car centred at offset `d` lies wholly inside `lane` (a bool for a float)."""
     centre = lane_center_offset(track, lane)
-    return np.abs(np.asarray(d) - centre) <= 0.5 * track.lane_width_m - car_half_width_m
+    limit = 0.5 * track.lane_width_m - car_half_width_m
+    if isinstance(d, float):  # one car per step: no arrays
+        return abs(d - centre) <= limit
+    inside: np.ndarray = np.abs(np.asarray(d) - centre) <= limit
+    return inside
 
 
-def on_track(track: Track, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> np.ndarray:
-    """True where a car centred at offset `d` has some part on the track surface."""
-    on: np.ndarray = np.abs(np.asarray(d)) <= track.half_width_m + car_half_width_m
+@overload
+def on_track(track: Track, d: float, car_half_width_m: float = 0.0) -> bool: ...
+@overload
+def on_track(track: Track, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> np.ndarray: ...
+def on_track(track: Track, d: npt.ArrayLike, car_half_width_m: float = 0.0) -> bool | np.ndarray:
+    """True where a car centred at offset `d` has some part on the track surface (a bool for a float)."""
+    limit = track.half_width_m + car_half_width_m
+    if isinstance(d, float):
+        return abs(d) <= limit
+    on: np.ndarray = np.abs(np.asarray(d)) <= limit
     return on
 
 

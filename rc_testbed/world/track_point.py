@@ -57,9 +57,47 @@ def project_point(track: Track, x: float, y: float) -> tuple[float, float]:
     if not isinstance(track, TrackConfig):
         s_array, d_array = project(track, x, y)
         return float(s_array), float(d_array)
-    r = track.corner_radius_m
+    s, d = _nearest(_candidates(track, x, y), track.corner_radius_m, x, y)
+    return s % track.length_m, d
+
+
+def _candidates(track: TrackConfig, x: float, y: float) -> tuple[_Piece, ...]:
+    """The pieces that can be nearest to (x, y), in lap order: a superset of the nearest one.
+
+    Outside the core rectangle (|x| <= a, |y| <= b) the centre line's nearest point lies
+    on the piece whose band or corner holds the point: the bottom or top straight
+    where |x| <= a, a side where |y| <= b, the corner's arc otherwise (the curve is
+    convex, and no point outside the core is equidistant from two pieces but on
+    those borders). Near a border both pieces are kept, within a margin that grows
+    with the distance, since far away two distances differ by less than a rounding
+    error well before the border; inside the core, every piece is.
+    """
+    pieces = _pieces(track)
+    a, b = 0.5 * track.straight_x_m, 0.5 * track.straight_y_m
+    margin = 1e-6 * (1.0 + abs(x) + abs(y))
+    band_x, band_y = -a - margin <= x <= a + margin, -b - margin <= y <= b + margin
+    if band_x and band_y:
+        return pieces
+    east, west = x > a - margin, x < -a + margin
+    south, north = y < -b + margin, y > b - margin
+    keep = (
+        band_x and south and x > -margin,  # bottom straight, first half (the lap starts at x = 0)
+        east and south,
+        east and band_y,
+        east and north,
+        band_x and north,
+        west and north,
+        west and band_y,
+        west and south,
+        band_x and south and x < margin,  # bottom straight, second half
+    )
+    return tuple(piece for piece, kept in zip(pieces, keep) if kept)
+
+
+def _nearest(pieces: tuple[_Piece, ...], r: float, x: float, y: float) -> tuple[float, float]:
+    """(s before the lap wrap, d) on the nearest of `pieces`, the earlier one on a tie."""
     best, s, d = math.inf, 0.0, 0.0
-    for is_line, start, length, p, q, u, v in _pieces(track):
+    for is_line, start, length, p, q, u, v in pieces:
         if is_line:
             along = min(max((x - p) * u + (y - q) * v, 0.0), length)
             lateral = -(x - p) * v + (y - q) * u
@@ -72,7 +110,7 @@ def project_point(track: Track, x: float, y: float) -> tuple[float, float]:
             lateral = r - math.hypot(x - p, y - q)
         if dist < best:
             best, s, d = dist, start + along, lateral
-    return s % track.length_m, d
+    return s, d
 
 
 def centerline_point(track: Track, s: float, d: float = 0.0) -> tuple[float, float, float, float]:
