@@ -59,3 +59,40 @@ def test_an_invalid_physics_state_still_raises_dm_controls_physics_error():
             env.physics.step(20)  # logged, not raised: dm_control's contract
     finally:
         env.close()
+
+
+def test_a_driver_blind_to_other_cars_gets_none_and_only_its_own_car_is_predicted(monkeypatch):
+    env = suite.load("track", "overtake_straight", task_kwargs={"random": 0})
+    try:
+        env.reset()
+        physics, task = env.physics, env.task
+        predicted = []
+        original = physics.predicted_states
+        monkeypatch.setattr(
+            physics,
+            "predicted_states",
+            lambda states, h: predicted.append([s.index for s in states]) or original(states, h),
+        )
+        leader = task._drivers[1]
+        seen = []
+        monkeypatch.setattr(
+            leader, "act", lambda ego, others, t, act=leader.act: seen.append(others) or act(ego, others, t)
+        )
+        env.step(np.array([0.0, 0.5]))
+        assert predicted == [[1]] and seen == [[]]  # the lane-keeping leader ignores car 0
+
+        class Watcher:  # no `sees_others`: a driver sees every car, predicted one delay ahead
+            def reset(self, rng):
+                pass
+
+            def act(self, ego, others, time_s):
+                watched.append((ego.index, [o.index for o in others]))
+                return leader.act(ego, (), time_s)
+
+        watched: list = []
+        task._drivers[1] = Watcher()
+        predicted.clear()
+        env.step(np.array([0.0, 0.5]))
+        assert predicted == [[0, 1]] and watched == [(1, [0])]
+    finally:
+        env.close()

@@ -59,7 +59,12 @@ class DriverOutput:
 
 
 class Driver(Protocol):
-    """A scripted driver for one car; works for any car on the track it was built for."""
+    """A scripted driver for one car; works for any car on the track it was built for.
+
+    A driver whose commands never depend on the other cars may say so with a class
+    attribute `sees_others = False`: a task then passes it no other cars, and spares
+    their prediction. Without it a driver sees every car.
+    """
 
     def reset(self, rng: np.random.Generator) -> None:
         """Start a new episode; all randomness comes from `rng`."""

@@ -82,6 +82,7 @@ class LaneKeeper:
     """Keeps `lane` at the profile speed; also steers to any reference path for other drivers."""
 
     mode = "lap"
+    sees_others = False  # it keeps its lane whatever the other cars do (drivers/base.py)
 
     def __init__(self, track: Track, lane: int, config: LaneKeeperConfig = LaneKeeperConfig()):
         self.track = track

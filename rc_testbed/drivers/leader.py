@@ -38,6 +38,8 @@ class Leader(LaneKeeper):
 class Stationary:
     """Holds throttle 0 (the motors brake to a stop) and steering 0. Never records (gate False)."""
 
+    sees_others = False
+
     def reset(self, rng: np.random.Generator) -> None:
         pass
 

@@ -224,10 +224,14 @@ class RCTask(base.Task):
                 )
             self.applied_commands[agent] = physics.send_command(agent, act[0], act[1])
         if self._drivers:
-            states = self.driver_states(physics, self.car_states(physics))
+            states = self.car_states(physics)
+            if not any(getattr(driver, "sees_others", True) for driver in self._drivers.values()):
+                # Drivers blind to the other cars: only their own cars are predicted (a rollout each).
+                states = [states[index] for index in self._drivers]
+            seen = {s.index: s for s in self.driver_states(physics, states)}
             for index, driver in self._drivers.items():
-                others = [s for s in states if s.index != index]
-                out = driver.act(states[index], others, physics.data.time)
+                others = [s for s in seen.values() if s.index != index]
+                out = driver.act(seen[index], others, physics.data.time)
                 self.applied_commands[index] = physics.send_command(index, out.steering, out.throttle)
         self.before_physics(physics)
 

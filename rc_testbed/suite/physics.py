@@ -66,12 +66,14 @@ class RCPhysics(dm_mujoco.Physics):
         return self.interfaces[index].submit(float(self.data.time), steering, throttle)
 
     def predicted_states(self, states: list[CarState], horizon_s: float) -> list[CarState]:
-        """Each car where it will be `horizon_s` from now: with its in-flight commands (world/prediction.py)."""
+        """Each of `states` (any cars, in any order) where it will be `horizon_s` from now, with its
+        in-flight commands (world/prediction.py)."""
         if horizon_s <= 0:
             return states
         now = float(self.data.time)
         predicted = []
-        for state, interface in zip(states, self.interfaces):
+        for state in states:
+            interface = self.interfaces[state.index]
             current, target, flight = interface.steering_schedule(now)
             x, y, yaw, rate = rollout_pose(
                 state.x_m,

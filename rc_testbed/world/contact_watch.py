@@ -17,6 +17,7 @@ not spheres because an arena wall's bounding sphere holds most of the arena.)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 
 import mujoco
@@ -56,6 +57,7 @@ class ContactWatch:
     ) -> None:
         self.car_bodies = np.asarray(car_bodies, dtype=int)
         self.car_radii = np.array([car_bounding_radius(model, b, g) for b, g in zip(car_bodies, car_geoms)])
+        self._car_bodies, self._car_radii = self.car_bodies.tolist(), self.car_radii.tolist()
         owned = set().union(*car_geoms) | {floor_geom}
         obstacles = colliding_geoms(model, owned)
         is_box = model.geom_type[obstacles] == mujoco.mjtGeom.mjGEOM_BOX
@@ -71,13 +73,17 @@ class ContactWatch:
         if self.always:
             return True
         reach = self.max_closing_speed_mps * duration_s
-        cars = data.xpos[self.car_bodies]
-        if len(cars) > 1:
-            gaps = np.linalg.norm(cars[:, None] - cars[None], axis=-1)
-            gaps -= self.car_radii[:, None] + self.car_radii[None]
-            np.fill_diagonal(gaps, np.inf)
-            if (gaps < reach).any():
-                return True
+        # Car pairs in floats (a handful of cars; numpy's broadcasting cost more than the test).
+        xpos = data.xpos
+        centres = [xpos[body].tolist() for body in self._car_bodies]
+        radii = self._car_radii
+        for i in range(len(centres)):
+            for j in range(i + 1, len(centres)):
+                if math.dist(centres[i], centres[j]) - radii[i] - radii[j] < reach:
+                    return True
+        if not (len(self.obstacles) or len(self.boxes)):
+            return False
+        cars = np.array(centres)
         if len(self.obstacles):
             gaps = np.linalg.norm(cars[:, None] - data.geom_xpos[self.obstacles][None], axis=-1)
             gaps -= self.car_radii[:, None] + self.obstacle_radii[None]
