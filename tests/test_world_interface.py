@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -20,6 +21,7 @@ from rc_testbed.world.interface import (
     next_pulse_s,
     ramp_steps,
 )
+from rc_testbed.world.scene import pose_on_track, set_car_pose
 
 DT = 0.002
 # A chain with one fixed delay and nothing random: arrival times can be computed by hand.
@@ -208,9 +210,11 @@ def test_splitting_the_control_step_at_events_changes_no_trajectory(monkeypatch)
     np.testing.assert_array_equal(run(False), run(True))
 
 
-def test_one_mujoco_call_per_chunk_is_dm_controls_own_step_bit_for_bit(monkeypatch):
-    """RCPhysics runs a control step's chunks as whole `mj_step`s between one `mj_step2` and one
-    `mj_step1`; dm_control's legacy step, chunk by chunk, is the reference."""
+@pytest.mark.parametrize("watched", [False, True])
+def test_our_physics_step_is_dm_controls_own_step_bit_for_bit(monkeypatch, watched):
+    """RCPhysics runs a control step as whole `mj_step`s between one `mj_step2` and one `mj_step1`
+    (in chunks between events, or one physics step at a time near a car, reading every state's
+    contacts); dm_control's legacy step, chunk by chunk or step by step, is the reference."""
     from dm_control import mujoco as dm_mujoco
 
     from rc_testbed.suite.physics import RCPhysics
@@ -226,24 +230,44 @@ def test_one_mujoco_call_per_chunk_is_dm_controls_own_step_bit_for_bit(monkeypat
             dm_mujoco.Physics._step_with_up_to_date_position_velocity(self, chunk)
             remaining -= chunk
 
+    def dm_control_watched(self, nstep):
+        for _ in range(nstep):
+            self._apply_due(self.data.time)
+            dm_mujoco.Physics._step_with_up_to_date_position_velocity(self, 1)
+            self._touched.update(self.fleet.contacts(self.data.ptr))
+
     def run(reference):
         if reference:
             monkeypatch.setattr(RCPhysics, "_step_chunks", dm_control_chunks)
+            monkeypatch.setattr(RCPhysics, "_step_watched", dm_control_watched)
         env = suite.load("track", "overtake_straight", task_kwargs={"random": 5, "randomization": True})
+        if watched:
+            monkeypatch.setattr(env.physics.contact_watch, "in_reach", lambda *a: True)
         env.reset()
+        # Car 0 starts against car 1's tail: contacts come and go inside the control steps.
+        other = env.physics.car_states()[1]
+        x, y, yaw = pose_on_track(env.physics.track, other.s_m - 0.5, other.lateral_m)
+        set_car_pose(env.physics.model.ptr, env.physics.data.ptr, 0, x, y, yaw, 3.0)
+        mujoco.mj_forward(env.physics.model.ptr, env.physics.data.ptr)
         rng = np.random.default_rng(1)
         seen = []
-        for _ in range(60):
-            env.step(rng.uniform(-1, 1, 2))
-            d = env.physics.data
-            seen.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.xpos.copy(), env.physics.contacts()))
+        physics = env.physics
+        for _ in range(60):  # the task's step without its end at the crash: the cars keep pushing
+            env.task.before_step(np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.3, 1.0)]), physics)
+            physics.step(20)
+            env.task.after_step(physics)
+            d = physics.data
+            seen.append((d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.xpos.copy(), physics.contacts()))
         monkeypatch.undo()
         return seen
 
-    for ours, theirs in zip(run(False), run(True)):
-        for a, b in zip(ours[:4], theirs[:4]):
+    ours, theirs = run(False), run(True)
+    touches = [bool(step[4]) for step in ours]
+    assert 3 <= sum(touches) <= 57  # touches come and go
+    for mine, reference in zip(ours, theirs):
+        for a, b in zip(mine[:4], reference[:4]):
             np.testing.assert_array_equal(a, b)
-        assert ours[4] == theirs[4]
+        assert mine[4] == reference[4]
 
 
 def test_every_task_defaults_to_the_paper_interface_for_every_car():

@@ -11,11 +11,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 # Floats in, floats out: a scripted driver calls these at every control step, where numpy's
-# per-call cost on one number was most of the driver's time. (numpy's arctan is kept: it and
-# math's differ in the last bit, and the drivers' commands stay as they were.)
+# per-call cost on one number was most of the driver's time.
 
 
 def rear_axle(x_m: float, y_m: float, yaw_rad: float, rear_offset_m: float) -> tuple[float, float]:
@@ -41,7 +38,7 @@ def pursuit_curvature(goal_x_m: float, goal_y_m: float) -> float:
 
 def curvature_to_steering(curvature_1pm: float, wheelbase_m: float, max_steer_rad: float) -> float:
     """Normalised steering in [-1, 1] for a path curvature (1/m): atan(L kappa) / max_steer."""
-    delta = float(np.arctan(wheelbase_m * curvature_1pm))
+    delta = math.atan(wheelbase_m * curvature_1pm)
     return min(1.0, max(-1.0, delta / max_steer_rad))
 
 

@@ -42,6 +42,7 @@ from rc_testbed.suite.randomization import RandomizationConfig, randomize
 from rc_testbed.world.fleet import CAR_HALF_WIDTH_M, CarState
 from rc_testbed.world.interface import DEFAULT_PROFILE, InterfaceProfile, get_profile
 from rc_testbed.world.track import LANES, in_lane, on_track, progress_delta_m
+from rc_testbed.world.track_point import wrap
 
 if TYPE_CHECKING:
     from rc_testbed.drivers.base import Driver
@@ -313,7 +314,7 @@ def _relative_others(physics: RCPhysics, ego: CarState, others: list[CarState]) 
     rows = []
     for other in others:
         gap = progress_delta_m(physics.track, ego.s_m, other.s_m)
-        yaw = float(np.angle(np.exp(1j * (other.yaw_rad - ego.yaw_rad))))
+        yaw = wrap(other.yaw_rad - ego.yaw_rad)
         rows.append([gap, other.lateral_m, other.speed_mps, yaw])
     return np.array(rows, dtype=np.float64).reshape(len(others), 4)
 

@@ -102,9 +102,8 @@ class RCPhysics(dm_mujoco.Physics):
         model, data = self.model.ptr, self.data.ptr
         dt = model.opt.timestep
         watch = self.contact_watch.in_reach(data, nstep * dt)
-        # dm_control's step, with its invalid-state check once per control step: the same MuJoCo
-        # calls in the same order (the physics is bit for bit the same), without its context
-        # manager's numpy work at every physics step of a watched approach.
+        # dm_control's legacy step, bit for bit (tests/test_world_interface.py), in fewer MuJoCo
+        # calls; its invalid-state check once per control step, without its context manager.
         warnings_before = self._warnings.tolist()
         if watch:
             self._step_watched(nstep)
@@ -169,20 +168,27 @@ class RCPhysics(dm_mujoco.Physics):
 
     def _step_watched(self, nstep: int) -> None:
         """One physics step at a time, its contacts kept: a car near another can touch it and bounce
-        clear within a control step, so every touch is seen."""
+        clear within a control step, so every touch is seen.
+
+        As `_step_chunks`, whole `mj_step`s between the first step's second half and the new
+        state's first half. After an `mj_step` MuJoCo's contacts are those of the state the step
+        started from, so the step's states 1..nstep are read once each, as dm_control's legacy
+        step (`mj_step1` after every step) would read them, at a third of its cost.
+        """
         model, data = self.model.ptr, self.data.ptr
-        split = self.legacy_step and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
-        for _ in range(nstep):
+        legacy = self.legacy_step
+        split = legacy and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        touched, contacts = self._touched, self.fleet.contacts
+        for k in range(nstep):
             self._apply_due(data.time)
-            if split:
-                mujoco.mj_step2(model, data)
-                mujoco.mj_step1(model, data)
-            elif self.legacy_step:
-                mujoco.mj_step(model, data)
-                mujoco.mj_step1(model, data)
-            else:
-                mujoco.mj_step(model, data)
-            self._touched.update(self.fleet.contacts(data))
+            if k == 0 and split:
+                mujoco.mj_step2(model, data)  # the contacts are still those seen at the last step's end
+                continue
+            mujoco.mj_step(model, data)
+            if k or not legacy:
+                touched.update(contacts(data))
+        if legacy:
+            mujoco.mj_step1(model, data)  # its contacts join the touched ones in `contacts()`
 
     def reset(self, keyframe_id=None) -> None:
         self._touched = set()

@@ -72,13 +72,11 @@ def ackermann_angles(delta_rad: float, wheelbase_m: float, track_width_m: float)
     """(left, right) front wheel angles (rad) for a virtual bicycle angle `delta_rad`.
 
     Both wheels' axles then meet the rear axle's line at one point, so neither
-    tyre scrubs at low speed: cot(outer) - cot(inner) = W / L. (numpy's tan and
-    arctan, not math's: they differ in the last bit, and the simulation stays as
-    it was.)
+    tyre scrubs at low speed: cot(outer) - cot(inner) = W / L.
     """
-    t = float(np.tan(delta_rad))
-    left = float(np.arctan(wheelbase_m * t / (wheelbase_m - 0.5 * track_width_m * t)))
-    right = float(np.arctan(wheelbase_m * t / (wheelbase_m + 0.5 * track_width_m * t)))
+    t = math.tan(delta_rad)
+    left = math.atan(wheelbase_m * t / (wheelbase_m - 0.5 * track_width_m * t))
+    right = math.atan(wheelbase_m * t / (wheelbase_m + 0.5 * track_width_m * t))
     return left, right
 
 

@@ -13,11 +13,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-import numpy as np
-
 from rc_testbed.world.fleet import CarState
 from rc_testbed.world.track import Track
-from rc_testbed.world.track_point import pose_coordinates
+from rc_testbed.world.track_point import pose_coordinates, wrap
 
 PREDICTION_STEP_S = 0.004
 
@@ -67,7 +65,7 @@ def with_pose(
         index=state.index,
         x_m=float(x_m),
         y_m=float(y_m),
-        yaw_rad=float(np.angle(np.exp(1j * yaw_rad))),
+        yaw_rad=wrap(yaw_rad),
         speed_mps=state.speed_mps,
         yaw_rate_rad_s=state.yaw_rate_rad_s if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
         s_m=s,

@@ -7,6 +7,7 @@ the rasterised track (see track_texture.py).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -226,13 +227,13 @@ def car_pose(data: mujoco.MjData, handles: CarHandles) -> tuple[float, float, fl
     """World (x, y, yaw) of a car's chassis."""
     a = handles.qpos_adr
     x, y, _, w, qx, qy, qz = data.qpos[a : a + 7].tolist()  # floats: one read, no numpy scalars
-    yaw = float(np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)))
+    yaw = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
     return x, y, yaw
 
 
 def forward_speed(vx: float, vy: float, yaw: float) -> float:
     """A world-frame velocity's component along the heading `yaw` (m/s)."""
-    return float(vx * np.cos(yaw) + vy * np.sin(yaw))
+    return vx * math.cos(yaw) + vy * math.sin(yaw)
 
 
 def car_forward_speed(data: mujoco.MjData, handles: CarHandles) -> float:
