@@ -10,6 +10,10 @@ Two kinds of figure:
   command sequence (applied at once, 20 physics steps per control step). Their ratio
   is what the task layer costs: 1.0 would be free. Rounds are interleaved and the
   median is kept (the machine is shared).
+- `physics.task.lane_keep.no_task_work_fraction_of_raw`: the same, with the task's own
+  work taken out (car states, progress, contacts, statuses, rewards, observations; the
+  command still goes through the vehicle interface): the floor that dm_control's
+  environment step and the interface's event split leave, in the same run.
 """
 
 from __future__ import annotations
@@ -85,11 +89,24 @@ def _task_round(env, commands: np.ndarray) -> tuple[float, float]:
     return task_rate, raw_rate
 
 
-def _task_figures(task: str, controls: int, rounds: int) -> list[Figure]:
+def _without_task_work(env) -> None:
+    """Make the task's hooks do nothing but send the command through the vehicle interface."""
+    task = env.task
+    observation = {"speed": np.zeros(1)}
+    task.before_step = lambda action, physics: physics.send_command(0, action[0], action[1])
+    task.after_step = lambda physics: None
+    task.get_observation = lambda physics: observation
+    task.get_reward = lambda physics: 0.0
+    task.get_termination = lambda physics: None
+
+
+def _task_figures(task: str, controls: int, rounds: int, floor: bool = False) -> list[Figure]:
     from rc_testbed import suite
 
     env = suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6})
     try:
+        if floor:
+            _without_task_work(env)
         env.reset()
         env.step(np.array([0.0, 0.3]))  # first step allocates
         # Gentle random driving: steering around the lane, mostly forward throttle (cars meet on overtake_*).
@@ -102,6 +119,15 @@ def _task_figures(task: str, controls: int, rounds: int) -> list[Figure]:
     raw_rate = statistics.median(p[1] for p in pairs)
     ratio = statistics.median(p[0] / p[1] for p in pairs)
     note = f"median of {rounds} interleaved rounds of {controls} control steps"
+    if floor:
+        return [
+            Figure(
+                f"physics.task.{task}.no_task_work_fraction_of_raw",
+                ratio,
+                "fraction",
+                "the same without the task's own work: dm_control's step and the vehicle interface alone",
+            )
+        ]
     return [
         Figure(f"physics.task.{task}.steps_per_s", task_rate, "steps/s", f"no pixels; {note}"),
         Figure(f"physics.task.{task}.raw_steps_per_s", raw_rate, "steps/s", "raw mj_step, same model and commands"),
@@ -113,4 +139,5 @@ def run(quick: bool = False) -> list[Figure]:
     figures = _scene_figures(100 if quick else 500)
     for task in TASKS:
         figures += _task_figures(task, 150 if quick else 500, 3 if quick else 5)
+    figures += _task_figures("lane_keep", 150 if quick else 500, 3 if quick else 5, floor=True)
     return figures

@@ -173,7 +173,7 @@ class RCPhysics(dm_mujoco.Physics):
         As `_step_chunks`, whole `mj_step`s between the first step's second half and the new
         state's first half. After an `mj_step` MuJoCo's contacts are those of the state the step
         started from, so the step's states 1..nstep are read once each, as dm_control's legacy
-        step (`mj_step1` after every step) would read them, at a third of its cost.
+        step would read them with an `mj_step1` after every physics step, but with one in all.
         """
         model, data = self.model.ptr, self.data.ptr
         legacy = self.legacy_step
