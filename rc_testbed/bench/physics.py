@@ -100,44 +100,60 @@ def _without_task_work(env) -> None:
     task.get_termination = lambda physics: None
 
 
-def _task_figures(task: str, controls: int, rounds: int, floor: bool = False) -> list[Figure]:
+def _task_rounds(task: str, controls: int, rounds: int, task_work: bool = True) -> list[tuple[float, float]]:
+    """(task, raw) control steps/s of each interleaved round; `task_work=False`: the floor."""
     from rc_testbed import suite
 
     env = suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6})
     try:
-        if floor:
+        if not task_work:
             _without_task_work(env)
         env.reset()
         env.step(np.array([0.0, 0.3]))  # first step allocates
         # Gentle random driving: steering around the lane, mostly forward throttle (cars meet on overtake_*).
         rng = np.random.default_rng(0)
         commands = np.column_stack([rng.uniform(-0.2, 0.2, controls), rng.uniform(0.1, 0.5, controls)])
-        pairs = [_task_round(env, commands) for _ in range(rounds)]
+        return [_task_round(env, commands) for _ in range(rounds)]
     finally:
         env.close()
-    task_rate = statistics.median(p[0] for p in pairs)
-    raw_rate = statistics.median(p[1] for p in pairs)
-    ratio = statistics.median(p[0] / p[1] for p in pairs)
+
+
+def _task_figures(task: str, controls: int, rounds: int) -> list[Figure]:
+    pairs = _task_rounds(task, controls, rounds)
     note = f"median of {rounds} interleaved rounds of {controls} control steps"
-    if floor:
-        return [
-            Figure(
-                f"physics.task.{task}.no_task_work_fraction_of_raw",
-                ratio,
-                "fraction",
-                "the same without the task's own work: dm_control's step and the vehicle interface alone",
-            )
-        ]
     return [
-        Figure(f"physics.task.{task}.steps_per_s", task_rate, "steps/s", f"no pixels; {note}"),
-        Figure(f"physics.task.{task}.raw_steps_per_s", raw_rate, "steps/s", "raw mj_step, same model and commands"),
-        Figure(f"physics.task.{task}.fraction_of_raw", ratio, "fraction", "task / raw per round; target >= 0.8"),
+        Figure(
+            f"physics.task.{task}.steps_per_s", statistics.median(p[0] for p in pairs), "steps/s", f"no pixels; {note}"
+        ),
+        Figure(
+            f"physics.task.{task}.raw_steps_per_s",
+            statistics.median(p[1] for p in pairs),
+            "steps/s",
+            "raw mj_step, same model and commands",
+        ),
+        Figure(
+            f"physics.task.{task}.fraction_of_raw",
+            statistics.median(p[0] / p[1] for p in pairs),
+            "fraction",
+            "task / raw per round; target >= 0.8",
+        ),
     ]
 
 
+def _floor_figure(task: str, controls: int, rounds: int) -> Figure:
+    pairs = _task_rounds(task, controls, rounds, task_work=False)
+    return Figure(
+        f"physics.task.{task}.no_task_work_fraction_of_raw",
+        statistics.median(p[0] / p[1] for p in pairs),
+        "fraction",
+        "the same without the task's own work: dm_control's step and the vehicle interface alone",
+    )
+
+
 def run(quick: bool = False) -> list[Figure]:
+    controls, rounds = (150, 3) if quick else (500, 5)
     figures = _scene_figures(100 if quick else 500)
     for task in TASKS:
-        figures += _task_figures(task, 150 if quick else 500, 3 if quick else 5)
-    figures += _task_figures("lane_keep", 150 if quick else 500, 3 if quick else 5, floor=True)
+        figures += _task_figures(task, controls, rounds)
+    figures.append(_floor_figure("lane_keep", controls, rounds))
     return figures

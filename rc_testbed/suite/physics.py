@@ -25,10 +25,8 @@ class RCPhysics(dm_mujoco.Physics):
     track: Track
     fleet: Fleet
     _touched: set[tuple[int, int]]
-    _states_key: tuple[float, bytes, bytes] | None  # the physical state `_states` were computed for
-    _states: list[CarState]
-    _contacts_key: tuple[float, bytes, bytes] | None  # likewise for `_contacts`
-    _contacts: list[tuple[int, int]]
+    _cache_key: tuple[float, bytes, bytes] | None  # the physical state `_cache` was computed for
+    _cache: dict[str, list]  # "states", "contacts": what was read at that state
 
     @classmethod
     def from_scene(cls, model: mujoco.MjModel, track: Track) -> RCPhysics:
@@ -42,8 +40,7 @@ class RCPhysics(dm_mujoco.Physics):
             model, [h.body_id for h in fleet.handles], [h.geom_ids for h in fleet.handles], fleet.floor_geom
         )
         physics._touched = set()
-        physics._states_key = physics._contacts_key = None
-        physics._states, physics._contacts = [], []
+        physics._cache_key, physics._cache = None, {}
         return physics
 
     def start_interfaces(self, profile: InterfaceProfile, rng: np.random.Generator) -> None:
@@ -98,7 +95,7 @@ class RCPhysics(dm_mujoco.Physics):
         it), so the physics between events runs in one MuJoCo call.
         """
         self._touched = set()
-        self._states_key = self._contacts_key = None
+        self._cache_key = None
         model, data = self.model.ptr, self.data.ptr
         dt = model.opt.timestep
         watch = self.contact_watch.in_reach(data, nstep * dt)
@@ -132,6 +129,11 @@ class RCPhysics(dm_mujoco.Physics):
             next_event = min(next_event, interface.next_event_s())
         return next_event
 
+    def _reuses_first_half(self) -> bool:
+        """Whether a step starts with `mj_step2`, reusing the `mj_step1` that ended the last one:
+        dm_control's legacy step does, except with RK4, whose first half it only recomputes after."""
+        return bool(self.legacy_step) and self.model.ptr.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+
     def _step_chunks(self, nstep: int, dt: float) -> None:
         """Physics from event to event, one MuJoCo call per chunk.
 
@@ -144,9 +146,7 @@ class RCPhysics(dm_mujoco.Physics):
         to dm_control's own step bit for bit).
         """
         model, data = self.model.ptr, self.data.ptr
-        legacy = self.legacy_step
-        # As dm_control: with RK4 the last step's first half is not reused, only recomputed after.
-        first = legacy and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        legacy, first = self.legacy_step, self._reuses_first_half()
         remaining = nstep
         while remaining:
             now = data.time
@@ -176,8 +176,7 @@ class RCPhysics(dm_mujoco.Physics):
         step would read them with an `mj_step1` after every physics step, but with one in all.
         """
         model, data = self.model.ptr, self.data.ptr
-        legacy = self.legacy_step
-        split = legacy and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        legacy, split = self.legacy_step, self._reuses_first_half()
         touched, contacts = self._touched, self.fleet.contacts
         for k in range(nstep):
             self._apply_due(data.time)
@@ -192,7 +191,7 @@ class RCPhysics(dm_mujoco.Physics):
 
     def reset(self, keyframe_id=None) -> None:
         self._touched = set()
-        self._states_key = self._contacts_key = None
+        self._cache_key = None
         self.interfaces = []  # commands of a previous episode never reach this one
         super().reset(keyframe_id)
 
@@ -207,18 +206,22 @@ class RCPhysics(dm_mujoco.Physics):
     def car_state(self, index: int) -> CarState:
         return self.fleet.state(self.data.ptr, index)
 
-    def _state_key(self) -> tuple[float, bytes, bytes]:
+    def _this_state(self) -> dict[str, list]:
+        """What was read at the current physical state, recognised by its time, qpos and qvel, so a
+        state set by hand (a reset, a placed car) is never served stale; emptied at every step."""
         data = self.data.ptr
-        return (data.time, data.qpos.tobytes(), data.qvel.tobytes())
+        key = (data.time, data.qpos.tobytes(), data.qvel.tobytes())
+        if key != self._cache_key:
+            self._cache_key, self._cache = key, {}
+        return self._cache
 
     def car_states(self) -> list[CarState]:
         """Every car's state now. A task asks two or three times per control step (its update, the
-        observation, the drivers): computed once per physical state, recognised by its time, qpos and
-        qvel, so a state set by hand (a reset, a placed car) is never served stale."""
-        key = self._state_key()
-        if key != self._states_key:
-            self._states_key, self._states = key, self.fleet.states(self.data.ptr)
-        return list(self._states)
+        observation, the drivers): computed once per physical state (`_this_state`)."""
+        cache = self._this_state()
+        if "states" not in cache:
+            cache["states"] = self.fleet.states(self.data.ptr)
+        return list(cache["states"])
 
     def contacts(self) -> list[tuple[int, int]]:
         """Pairs in contact now or at any physics step of the last `step` call.
@@ -227,11 +230,10 @@ class RCPhysics(dm_mujoco.Physics):
         inside a control step count: see world/contact_watch.py. Computed once per
         physical state, as `car_states`.
         """
-        key = self._state_key()
-        if key != self._contacts_key:
-            self._contacts_key = key
-            self._contacts = sorted(self._touched.union(self.fleet.contacts(self.data.ptr)))
-        return list(self._contacts)
+        cache = self._this_state()
+        if "contacts" not in cache:
+            cache["contacts"] = sorted(self._touched.union(self.fleet.contacts(self.data.ptr)))
+        return list(cache["contacts"])
 
     def car_qpos(self, index: int) -> np.ndarray:
         h = self.fleet.handles[index]
