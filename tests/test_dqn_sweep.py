@@ -252,3 +252,16 @@ def test_compare_and_sweep_score_the_same_100_held_out_episodes_by_default():
     defaults = SweepConfig()
     assert defaults.episodes == 100
     assert (compare.episodes, compare.seed) == (sweep.episodes, sweep.seed) == (100, defaults.episode_seed)
+
+
+def test_compare_scores_the_rule_at_other_decision_rates_beside_the_verdicts_rule(tmp_path, capsys):
+    out = tmp_path / "c.json"
+    argv = ["dqn", "compare", "--episodes", "3", "--time-limit", "6", "--rule-every", "1", "4", "--json", str(out)]
+    assert main(argv) == 0
+    results = json.loads(out.read_text())
+    printed = capsys.readouterr().out
+    assert "rule_every_4" in printed
+    # Deciding every step is the rule itself, episode for episode; holding each action 4 steps drives otherwise.
+    assert results["rule_every_1"]["episodes"] == results["rule"]["episodes"]
+    assert results["rule_every_4"]["episodes"][0]["distance_m"] != results["rule"]["episodes"][0]["distance_m"]
+    _refused(capsys, ["dqn", "compare", "--episodes", "1", "--rule-every", "0"], "--rule-every")

@@ -64,6 +64,15 @@ def register(subparsers) -> None:
         help="also score a planner that sees every obstacle's true state (a ceiling for these actions; "
         "about 4 ms a step)",
     )
+    c.add_argument(
+        "--rule-every",
+        type=int,
+        nargs="+",
+        default=[],
+        metavar="K",
+        help="also score the rule deciding every K control steps and holding its action between (rows "
+        "rule_every_K; the agents decide every 4 by default); the verdict stays against the rule deciding every step",
+    )
     c.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
     c.add_argument("--network", choices=["target", "online"], help=NETWORK_HELP)
     c.add_argument("--json", help="also write the scores (IQMs, CIs, per-episode records) here")
@@ -165,10 +174,12 @@ def _compare(args) -> int:
     _check_episodes(args)
     for spec in args.policy or []:
         _check_policy(spec, baselines=False)
+    for every in args.rule_every:
+        validate.int_range("--rule-every", every, 1, 1_000)
     for flag, path in (("--json", args.json), ("--markdown", args.markdown)):
         if path:
             validate.output_file(flag, path)
-    from rc_testbed.dqn.baselines import RandomPolicy, rule_action
+    from rc_testbed.dqn.baselines import HeldRule, RandomPolicy, rule_action
     from rc_testbed.dqn.play import load_policy
     from rc_testbed.dqn.report import build_results, markdown_table, score_runs
 
@@ -181,6 +192,9 @@ def _compare(args) -> int:
     runs["random"] = [RandomPolicy()]
     runs["rule"] = [rule_action]
     labels = {"dqn": list(args.policy or []), "random": ["random"], "rule": ["rule"]}
+    for every in dict.fromkeys(args.rule_every):
+        runs[f"rule_every_{every}"] = [HeldRule(every)]
+        labels[f"rule_every_{every}"] = [f"rule, deciding every {every} control steps"]
     if args.privileged:
         from rc_testbed.dqn.privileged import PrivilegedPlanner
 

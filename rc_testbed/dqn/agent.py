@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from rc_testbed.atomic import save_torch_atomic
 from rc_testbed.config import from_dict
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
+from rc_testbed.dqn.demonstrations import large_margin_loss
 from rc_testbed.dqn.env import state_dim
 from rc_testbed.dqn.network import QNetwork
 from rc_testbed.dqn.recurrent import RecurrentQNetwork, sequence_targets
@@ -65,6 +66,16 @@ class DQNConfig:
     # Fraction of exploring steps that take the hand rule's action instead of a uniform one: data that
     # survives long enough to show late crashes (as DQfD-style demonstrations do); greedy steps are the agent's.
     rule_exploration: float = 0.0
+    # Deep Q-learning from Demonstrations (Hester et al. 2018; dqn/demonstrations.py): the hand rule
+    # drives `demo_frames` control steps in arena copies of its own before training, kept apart from
+    # the agent's replay; `pretrain_updates` updates learn from them alone, then `demo_ratio` of every
+    # batch is theirs, and on those a large-margin loss (weight `margin_weight`) asks the rule's action
+    # to be worth `margin` more than any other. 0 demo frames: plain DQN.
+    demo_frames: int = 0
+    pretrain_updates: int = 0
+    demo_ratio: float = 0.25
+    margin: float = 0.8
+    margin_weight: float = 1.0
     # GRU size of a recurrent Q-network (0: the MLP). It carries a memory between decisions and
     # trains on stored episodes: windows of burn_in decisions that only warm it up, then
     # sequence_length decisions with a loss, sequences_per_batch windows an update (recurrent.py).
@@ -115,6 +126,15 @@ class DQNConfig:
             raise ValueError(f"rule_exploration must be in [0, 1], got {self.rule_exploration}")
         if self.recurrent < 0 or self.sequence_length < 1 or self.burn_in < 0 or self.sequences_per_batch < 1:
             raise ValueError("need recurrent >= 0, sequence_length >= 1, burn_in >= 0 and sequences_per_batch >= 1")
+        if self.demo_frames < 0 or self.pretrain_updates < 0 or self.margin < 0 or self.margin_weight < 0:
+            raise ValueError("demo_frames, pretrain_updates, margin and margin_weight must be >= 0")
+        if not 0 <= self.demo_ratio < 1:
+            raise ValueError(f"demo_ratio must be in [0, 1), got {self.demo_ratio}")
+        if self.demo_frames and (self.recurrent or self.mirror):
+            # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
+            raise ValueError("demonstrations (demo_frames > 0) train the MLP without mirror (recurrent = 0)")
+        if self.pretrain_updates and not self.demo_frames:
+            raise ValueError("pretrain_updates learn from demonstrations: set demo_frames > 0 too")
         if self.rule_feature and self.mirror:
             # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
             raise ValueError("rule_feature trains without mirror (the rule's mirror image is not the rule)")
@@ -152,6 +172,8 @@ LEGACY_DEFAULTS = {
     "recurrent": 0,
     "greedy_network": "online",
     "rule_feature": False,
+    "demo_frames": 0,
+    "pretrain_updates": 0,
 }
 
 
@@ -318,7 +340,8 @@ class DQNAgent:
         return epsilon_greedy(greedy, epsilon, rng, exploratory), memory
 
     def update(self, batch: dict[str, np.ndarray]) -> float:
-        """One gradient step on the Huber TD loss; syncs the target net as configured. Returns the loss."""
+        """One gradient step on the Huber TD loss (plus the large-margin loss on the transitions a `demo`
+        mask flags); syncs the target net as configured. Returns the loss."""
         if "mask" in batch:
             return self._update_sequences(batch)
         c = self.config
@@ -328,11 +351,16 @@ class DQNAgent:
         s2 = torch.as_tensor(batch["next_states"])
         done = torch.as_tensor(batch["terminals"])
         steps = torch.as_tensor(batch["steps"]) if "steps" in batch else None
-        q = self.online(s).gather(1, a[:, None]).squeeze(1)  # (B,)
+        q_all = self.online(s)
+        q = q_all.gather(1, a[:, None]).squeeze(1)  # (B,)
         with torch.no_grad():
             next_online = self.online(s2) if c.double_dqn else None
             target = td_targets(r, done, self.target(s2), decision_gamma(c), next_online, steps)
-        return self._descend(F.huber_loss(q, target, delta=c.huber_delta))
+        loss = F.huber_loss(q, target, delta=c.huber_delta)
+        if "demo" in batch and batch["demo"].any():
+            demo = torch.as_tensor(batch["demo"])
+            loss = loss + c.margin_weight * large_margin_loss(q_all[demo], a[demo], c.margin)
+        return self._descend(loss)
 
     def _update_sequences(self, batch: dict[str, np.ndarray]) -> float:
         """The recurrent network's step: both networks over each window from a zero memory, the

@@ -29,6 +29,19 @@ class RandomPolicy:
         return int(self.rng.integers(N_ACTIONS))
 
 
+class HeldRule:
+    """The hand rule deciding every `every` control steps, holding its action in between, as an agent
+    with `action_repeat` does: the rule at the agent's own decision rate."""
+
+    def __init__(self, every: int):
+        if every < 1:
+            raise ValueError(f"the rule must decide every >= 1 control steps, got {every}")
+        self.action_repeat = int(every)
+
+    def __call__(self, state) -> int:
+        return rule_action(state)
+
+
 @dataclass
 class Score:
     name: str

@@ -161,13 +161,14 @@ class VecArena:
         action_repeat: int = 1,
         rate_steps: int = 1,
         rule_feature: bool = False,
+        stream: int | None = None,
     ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-        # Copy i's episode sequence is seeded by (seed, i): reproducible, distinct per copy.
-        self.envs = [
-            make_env(np.random.SeedSequence([seed, i]).generate_state(1)[0], task_kwargs) for i in range(n_envs)
-        ]
+        # Copy i's episode sequence is seeded by (seed, i): reproducible, distinct per copy. A `stream`
+        # (seed, i, stream) gives copies of the same seed whose episodes are not the agent's.
+        entropy = [[seed, i] if stream is None else [seed, i, stream] for i in range(n_envs)]
+        self.envs = [make_env(np.random.SeedSequence(e).generate_state(1)[0], task_kwargs) for e in entropy]
         self.actions = actions
         self.max_range_m = self.envs[0].task.config.rangefinder_max_m
         self.history = StateHistory(n_envs, history, self.max_range_m, last_action, rate_steps, rule_feature)

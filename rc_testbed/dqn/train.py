@@ -29,6 +29,7 @@ from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.actions import N_ACTIONS
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at, rate_steps
 from rc_testbed.dqn.baselines import Score, rule_action
+from rc_testbed.dqn.demonstrations import DEMO_STREAM, collect_rule_demonstrations, mixed_batch
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
 from rc_testbed.dqn.recurrent import EpisodeBuilder, EpisodeReplay
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
@@ -83,6 +84,51 @@ def _exploratory_actions(states: np.ndarray, config: DQNConfig, rng: np.random.G
     return np.where(rng.random(len(states)) < config.rule_exploration, rule, uniform)
 
 
+def _arena(config: DQNConfig, stream: int | None = None) -> VecArena:
+    """The config's arena copies with its state and decision interval (`stream`: copies apart from the agent's)."""
+    return VecArena(
+        config.n_envs,
+        config.seed,
+        config.task_kwargs,
+        config.actions,
+        history=config.history,
+        last_action=config.last_action,
+        action_repeat=config.action_repeat,
+        rate_steps=rate_steps(config),
+        rule_feature=config.rule_feature,
+        stream=stream,
+    )
+
+
+def _demonstrations(agent: DQNAgent, config: DQNConfig, loss_log: _Csv, rng, log) -> tuple[ReplayBuffer | None, dict]:
+    """With `demo_frames`: the hand rule's transitions, after `pretrain_updates` updates on them alone
+    (logged at frame 0), and what they were (for summary.json); (None, {}) without."""
+    if not config.demo_frames:
+        return None, {}
+    t0 = time.perf_counter()
+    demos, episodes = collect_rule_demonstrations(
+        _arena(config, DEMO_STREAM), config.demo_frames, config.n_step, decision_gamma(config)
+    )
+    collect_s = time.perf_counter() - t0
+    losses = []
+    for _ in range(config.pretrain_updates):
+        losses.append(agent.update(mixed_batch(None, demos, config.batch_size, 1.0, rng)))
+        if len(losses) == config.loss_window:
+            loss_log.row(0, agent.updates, "0.0000", f"{np.mean(losses):.6f}")
+            losses.clear()
+    distances = [e.distance_m for e in episodes]
+    log(
+        f"demonstrations: the rule drove {config.demo_frames} frames ({len(episodes)} episodes, mean "
+        f"{np.mean(distances) if distances else float('nan'):.1f} m) in {collect_s:.0f} s; "
+        f"{config.pretrain_updates} updates on them in {time.perf_counter() - t0 - collect_s:.0f} s"
+    )
+    return demos, {
+        "demo_transitions": len(demos),
+        "demo_episodes": len(episodes),
+        "demo_s": time.perf_counter() - t0,
+    }
+
+
 def train(config: DQNConfig, out_dir, log=print) -> dict:
     """Train for `config.frames` frames; returns a summary (also written as summary.json)."""
 
@@ -94,17 +140,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     write_json_atomic(out / "config.json", config.to_dict())
     rng = np.random.default_rng(config.seed)
     agent = DQNAgent(config)
-    envs = VecArena(
-        config.n_envs,
-        config.seed,
-        config.task_kwargs,
-        config.actions,
-        history=config.history,
-        last_action=config.last_action,
-        action_repeat=config.action_repeat,
-        rate_steps=rate_steps(config),
-        rule_feature=config.rule_feature,
-    )
+    envs = _arena(config)
     windows = NStepWindows(config.n_envs, config.n_step, decision_gamma(config))
     eval_env = make_env(0, {**config.task_kwargs, "time_limit_s": config.eval_time_limit_s})
     dim = state_dim(config.history, config.last_action, config.rule_feature)
@@ -118,6 +154,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     episode_log = _Csv(out / "episodes.csv", ["episode", "frame", "distance_m", "steps", "status", "return"])
     eval_log = _Csv(out / "eval.csv", ["frame", "median_distance_m", "mean_distance_m", "crash_fraction"])
     eval_episode_log = _Csv(out / "eval_episodes.csv", ["frame", "seed", "distance_m", "time_s"])
+    demos, demo_summary = _demonstrations(agent, config, loss_log, rng, log)
 
     states = envs.reset()
     running = EpisodeBuilder(states) if config.recurrent else None
@@ -171,6 +208,9 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
                     update_debt -= 1
                     if isinstance(buffer, EpisodeReplay):
                         batch = buffer.sample(config.sequences_per_batch, config.sequence_length, config.burn_in, rng)
+                    elif demos is not None:
+                        assert isinstance(buffer, ReplayBuffer)
+                        batch = mixed_batch(buffer, demos, config.batch_size, config.demo_ratio, rng)
                     else:
                         batch = buffer.sample(config.batch_size, rng)
                         batch = mirror_half(batch, rng, config.last_action) if config.mirror else batch
@@ -219,6 +259,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
         "env_s": env_time,
         "env_frames_per_s": frame / max(env_time, 1e-9),
         "best_distance_m": best,
+        **demo_summary,
         "interrupted": interrupted,
         "final_checkpoint": str(out / ("interrupted.pt" if interrupted else "final.pt")),
     }

@@ -1,0 +1,85 @@
+"""The hand rule as a demonstrator (DQfD, Hester et al. 2018): its transitions, a mixed batch, the margin loss.
+
+Deep Q-learning from Demonstrations keeps a demonstrator's transitions in a buffer of
+their own, learns from them alone for a while before the agent acts, and then takes
+a share of every batch from them. On demonstrated transitions a large-margin loss asks
+the demonstrator's action to be worth `margin` more than any other action, so the
+greedy policy starts as the demonstrator's and leaves it only where the TD targets of
+the agent's own experience say another action is worth more than that margin.
+
+Here the demonstrator is the report's hand rule (dqn/rule.py), deciding as often as the
+agent does (it holds each action for `action_repeat` control steps, as the agent's
+transitions do), in arena copies seeded apart from the agent's (`DEMO_STREAM`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from rc_testbed.dqn.env import VecArena
+from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer
+from rc_testbed.dqn.rule import rule_action
+
+DEMO_STREAM = 1  # VecArena's seed stream for the demonstrator's copies (the agent's copies have none)
+
+
+def large_margin_loss(q_values: torch.Tensor, expert_actions: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's supervised loss, mean over the batch: max_a [Q(s, a) + margin (a != a_E)] - Q(s, a_E).
+
+    q_values (B, n_actions), expert_actions (B,). Zero exactly where the expert's action is
+    worth at least `margin` more than every other action.
+    """
+    margins = torch.full_like(q_values, float(margin))
+    margins.scatter_(1, expert_actions[:, None], 0.0)
+    expert_q = q_values.gather(1, expert_actions[:, None]).squeeze(1)
+    return ((q_values + margins).max(dim=1).values - expert_q).mean()
+
+
+def collect_rule_demonstrations(
+    envs: VecArena, frames: int, n_step: int, gamma_per_decision: float
+) -> tuple[ReplayBuffer, list]:
+    """The hand rule drives `frames` control steps in `envs`: (its n-step transitions, its episodes).
+
+    `envs` should hold the agent's state history and decision interval, seeded on their own
+    stream (DEMO_STREAM), so that the transitions are built exactly as the agent's are (same
+    state, same n-step windows) and the two buffers can be mixed in one batch. Closes `envs`.
+    """
+    n_envs, repeat = envs.n_envs, envs.action_repeat
+    # One transition per decision, and a decision takes at least one frame (fewer than action_repeat
+    # only where an episode ends); the last step may run past `frames` by one decision per copy.
+    buffer = ReplayBuffer(frames + n_envs * repeat, envs.state_dim)
+    windows = NStepWindows(n_envs, n_step, gamma_per_decision)
+    episodes: list = []
+    try:
+        states = envs.reset()
+        frame = 0
+        while frame < frames:
+            chosen = np.array([rule_action(state) for state in states])
+            new_states, next_states, rewards, terminals, finished = envs.step(chosen)
+            for i in range(n_envs):
+                for transition in windows.add(
+                    i, states[i], chosen[i], rewards[i], next_states[i], terminals[i], bool(envs.ended[i])
+                ):
+                    buffer.add(*transition)
+            episodes.extend(finished)
+            states = new_states
+            frame += int(envs.control_steps.sum())
+    finally:
+        envs.close()
+    return buffer, episodes
+
+
+def mixed_batch(
+    agent_buffer: ReplayBuffer | None, demo_buffer: ReplayBuffer, batch_size: int, demo_ratio: float, rng
+) -> dict[str, np.ndarray]:
+    """A batch with round(demo_ratio x batch_size) demonstrated transitions (all of it without an agent
+    buffer), flagged by `demo` (B,) bool, the rest from the agent's own."""
+    n_demo = batch_size if agent_buffer is None or len(agent_buffer) == 0 else int(round(demo_ratio * batch_size))
+    parts = [demo_buffer.sample(n_demo, rng)] if n_demo else []
+    if n_demo < batch_size:
+        assert agent_buffer is not None
+        parts.append(agent_buffer.sample(batch_size - n_demo, rng))
+    batch = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    batch["demo"] = np.arange(batch_size) < n_demo
+    return batch
