@@ -72,8 +72,9 @@ def test_a_mixed_batch_takes_its_share_of_demonstrations_and_flags_them():
 def test_demonstration_settings_are_checked_and_old_runs_load_without_them():
     with pytest.raises(ValueError, match="mirror"):
         DQNConfig(demo_frames=100, mirror=True)
-    with pytest.raises(ValueError, match="demo_frames > 0"):
-        DQNConfig(pretrain_updates=10)
+    with pytest.raises(ValueError, match="demo_frames=0"):
+        DQNConfig(recurrent=16)
+    assert DQNConfig(recurrent=16, demo_frames=0).pretrain_updates == 2_000  # without demonstrations: unused
     with pytest.raises(ValueError, match="demo_ratio"):
         DQNConfig(demo_frames=100, demo_ratio=1.0)
     legacy = {k: v for k, v in DQNConfig().to_dict().items() if k not in ("demo_frames", "pretrain_updates")}

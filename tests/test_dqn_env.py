@@ -71,6 +71,7 @@ def test_interrupted_training_keeps_agent_and_logs(tmp_path, monkeypatch):
         observe_frames=100,
         n_envs=2,
         action_repeat=1,  # one frame per copy and step: 300 steps are 600 frames
+        demo_frames=0,  # the interrupted steps are the agent's own
         hidden=(16,),
         eval_every=10_000,
         checkpoint_every=10_000,

@@ -16,7 +16,10 @@ TASK = {"n_obstacles": 0, "other_car": False}
 
 def short_config(seed: int = 0) -> DQNConfig:
     return DQNConfig(
-        frames=8000,  # 500 decisions of 4 copies at the default action_repeat of 4
+        frames=8000,  # 500 decisions of 4 copies, each held for 4 control steps
+        action_repeat=4,
+        demo_frames=2000,  # the rule's demonstrations, as by default, on a smaller scale
+        pretrain_updates=200,
         observe_frames=500,
         n_envs=4,
         frames_per_update=1,  # with 4 copies: 4 updates per decision, 2,000 in all

@@ -128,9 +128,9 @@ def test_the_episode_builder_hands_over_each_finished_episode():
 
 def test_recurrent_config_is_checked_and_old_checkpoints_stay_feed_forward():
     with pytest.raises(ValueError, match="without mirror"):
-        DQNConfig(recurrent=32, mirror=True)
+        DQNConfig(recurrent=32, mirror=True, demo_frames=0)
     with pytest.raises(ValueError, match="recurrent >= 0"):
-        DQNConfig(recurrent=-1)
+        DQNConfig(recurrent=-1, demo_frames=0)
     legacy = {k: v for k, v in DQNConfig().to_dict().items() if k != "recurrent"}
     assert DQNConfig.from_dict(legacy).recurrent == 0
 
@@ -138,7 +138,7 @@ def test_recurrent_config_is_checked_and_old_checkpoints_stay_feed_forward():
 @pytest.mark.slow
 def test_a_short_recurrent_run_saves_a_recurrent_agent_that_beats_random(tmp_path):
     # The feed-forward learning test's short run, with a small GRU.
-    config = dataclasses.replace(short_config(), recurrent=32, sequences_per_batch=8)
+    config = dataclasses.replace(short_config(), recurrent=32, sequences_per_batch=8, demo_frames=0)
     summary = train(config, tmp_path)
     assert summary["updates"] > 0
     agent = DQNAgent.load(tmp_path / "final.pt")

@@ -231,8 +231,8 @@ def test_rates_stay_per_control_step_when_frames_are_decisions_apart():
     h = StateHistory(1, 2, max_m, steps_apart=4)
     h.reset(0, older.astype(np.float32))
     assert h.push(0, newer.astype(np.float32))[5] == pytest.approx(-1.0, rel=1e-4)
-    assert rate_steps(DQNConfig(rates_per_step=True)) == 4
-    assert rate_steps(DQNConfig()) == 1  # the defaults: rates per decision of 4 steps
+    assert rate_steps(DQNConfig(rates_per_step=True, action_repeat=4)) == 4
+    assert rate_steps(DQNConfig(action_repeat=4)) == 1  # the defaults: rates per decision
     # Agents saved before the option saw per-decision rates, and keep seeing them.
     old = {k: v for k, v in DQNConfig().to_dict().items() if k != "rates_per_step"}
     assert GreedyPolicy(DQNAgent(DQNConfig.from_dict(old))).rate_steps == 1

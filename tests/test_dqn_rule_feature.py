@@ -43,7 +43,7 @@ def test_the_state_ends_with_the_rules_action_on_the_newest_readings():
 
 def test_rule_feature_is_refused_with_mirror_and_old_runs_load_without_it():
     with pytest.raises(ValueError, match="mirror"):
-        DQNConfig(rule_feature=True, mirror=True)
+        DQNConfig(rule_feature=True, mirror=True, demo_frames=0)
     legacy = {k: v for k, v in DQNConfig().to_dict().items() if k != "rule_feature"}
     assert DQNConfig.from_dict(legacy).rule_feature is False
 

@@ -20,6 +20,8 @@ def tiny_sweep(**overrides) -> SweepConfig:
         frames=200,
         observe_frames=50,
         n_envs=2,
+        demo_frames=100,  # the rule's demonstrations, as by default, on a tiny scale
+        pretrain_updates=5,
         hidden=(8,),
         eval_every=100,
         eval_episodes=2,

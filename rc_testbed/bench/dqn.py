@@ -68,8 +68,10 @@ def run(quick: bool = False) -> list[Figure]:
     updates = _updates_per_s(200 if quick else 1000)
     # Default run: 100k frames; after the observed ones, an update per frames_per_update copy-decisions
     # (each decision is action_repeat frames); no evaluations.
+    # The rule's demonstrations are driven first, and the pre-training updates learn from them alone.
     n_updates = (config.frames - config.observe_frames) / (config.frames_per_update * config.action_repeat)
-    projected_min = (config.frames / batched + n_updates / updates) / 60
+    n_updates += config.pretrain_updates
+    projected_min = ((config.frames + config.demo_frames) / batched + n_updates / updates) / 60
     return [
         Figure(
             "dqn.arena_frames_per_s",
@@ -89,5 +91,11 @@ def run(quick: bool = False) -> list[Figure]:
             "updates/s",
             f"{'x'.join(map(str, config.hidden))} MLP, batch {config.batch_size}, {config.n_step}-step, one thread",
         ),
-        Figure("dqn.projected_100k_frames_min", projected_min, "min", "env + updates, no evaluation"),
+        Figure(
+            "dqn.projected_100k_frames_min",
+            projected_min,
+            "min",
+            f"env + updates, no evaluation; with the rule's {config.demo_frames:,} demonstration frames and "
+            f"{config.pretrain_updates:,} updates on them",
+        ),
     ]

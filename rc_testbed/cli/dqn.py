@@ -71,7 +71,7 @@ def register(subparsers) -> None:
         default=[],
         metavar="K",
         help="also score the rule deciding every K control steps and holding its action between (rows "
-        "rule_every_K; the agents decide every 4 by default); the verdict stays against the rule deciding every step",
+        "rule_every_K; the agents decide every 2 by default); the verdict stays against the rule deciding every step",
     )
     c.add_argument("--arena", metavar="JSON", help=ARENA_HELP)
     c.add_argument("--network", choices=["target", "online"], help=NETWORK_HELP)

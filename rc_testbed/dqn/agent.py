@@ -48,10 +48,12 @@ class DQNConfig:
     # The hand rule's action on the current readings, as a one-hot at the state's end (after
     # last_action's): advice the agent can follow from the start and learn where to overrule.
     rule_feature: bool = False
-    # Control steps each decision holds its action for (Atari's frame skip): 4 = a decision every 160 ms.
+    # Control steps each decision holds its action for (Atari's frame skip): 2 = a decision every 80 ms.
     # gamma stays per control step, so a decision is discounted by gamma ** action_repeat and the horizon
-    # in seconds is unchanged. Over 5 seeds, 4 gave an IQM of 39.6 m against 31.5 m for 1 (README).
-    action_repeat: int = 4
+    # in seconds is unchanged. Without demonstrations, over 5 seeds, 4 gave an IQM of 39.6 m against
+    # 31.5 m for 1; with them, 2 gave 47.8 m against 40.9 m for 4 (README), and the hand rule itself
+    # drives further deciding every 2 steps than every 1, 3 or 4.
+    action_repeat: int = 2
     # Reading rates per control step whatever the decision interval (True), or per decision (False:
     # k times larger with held actions, so they clip at closing speeds over 1.5 m/s). Over 5 seeds
     # True scored an IQM of 34.5 m against 39.6 m (README), so the saturating rates stay the default.
@@ -70,9 +72,10 @@ class DQNConfig:
     # drives `demo_frames` control steps in arena copies of its own before training, kept apart from
     # the agent's replay; `pretrain_updates` updates learn from them alone, then `demo_ratio` of every
     # batch is theirs, and on those a large-margin loss (weight `margin_weight`) asks the rule's action
-    # to be worth `margin` more than any other. 0 demo frames: plain DQN.
-    demo_frames: int = 0
-    pretrain_updates: int = 0
+    # to be worth `margin` more than any other. 0 demo frames: plain DQN (pretrain_updates then do nothing). Over 5 seeds (README) the
+    # demonstrations took the IQM from 37.7 m to 40.9 m at 4 steps a decision, and to 47.8 m at 2.
+    demo_frames: int = 20_000
+    pretrain_updates: int = 2_000
     demo_ratio: float = 0.25
     margin: float = 0.8
     margin_weight: float = 1.0
@@ -132,9 +135,10 @@ class DQNConfig:
             raise ValueError(f"demo_ratio must be in [0, 1), got {self.demo_ratio}")
         if self.demo_frames and (self.recurrent or self.mirror):
             # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
-            raise ValueError("demonstrations (demo_frames > 0) train the MLP without mirror (recurrent = 0)")
-        if self.pretrain_updates and not self.demo_frames:
-            raise ValueError("pretrain_updates learn from demonstrations: set demo_frames > 0 too")
+            raise ValueError(
+                "demonstrations (demo_frames > 0, the default) train the MLP without mirror: "
+                "set demo_frames=0 for a recurrent or mirrored agent"
+            )
         if self.rule_feature and self.mirror:
             # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
             raise ValueError("rule_feature trains without mirror (the rule's mirror image is not the rule)")
