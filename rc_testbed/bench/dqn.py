@@ -1,5 +1,5 @@
 """Speed of the DQN pieces: arena frames/s (one copy vs the default batch), gradient updates/s, and
-the projected wall time of the default 100,000-frame training run.
+the projected wall time of the default training run.
 
 The single-copy rate is the baseline for the batched one, measured in the same run.
 """
@@ -66,7 +66,7 @@ def run(quick: bool = False) -> list[Figure]:
     single = _frames_per_s(1, frames)
     batched = _frames_per_s(config.n_envs, frames)
     updates = _updates_per_s(200 if quick else 1000)
-    # Default run: 100k frames; after the observed ones, an update per frames_per_update copy-decisions
+    # The default run; after the observed ones, an update per frames_per_update copy-decisions
     # (each decision is action_repeat frames); no evaluations.
     # The rule's demonstrations are driven first, and the pre-training updates learn from them alone.
     n_updates = (config.frames - config.observe_frames) / (config.frames_per_update * config.action_repeat)
@@ -92,10 +92,10 @@ def run(quick: bool = False) -> list[Figure]:
             f"{'x'.join(map(str, config.hidden))} MLP, batch {config.batch_size}, {config.n_step}-step, one thread",
         ),
         Figure(
-            "dqn.projected_100k_frames_min",
+            "dqn.projected_run_min",
             projected_min,
             "min",
-            f"env + updates, no evaluation; with the rule's {config.demo_frames:,} demonstration frames and "
+            f"the default run of {config.frames:,} frames: env + updates, no evaluation; with the rule's {config.demo_frames:,} demonstration frames and "
             f"{config.pretrain_updates:,} updates on them",
         ),
     ]

@@ -24,7 +24,7 @@ def register(subparsers) -> None:
 
     t = sub.add_parser("train", help="train a DQN agent; writes CSV logs, plots, config.json and checkpoints")
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--frames", type=int, default=100_000, help="training frames (40 ms control steps)")
+    t.add_argument("--frames", type=int, default=200_000, help="training frames (40 ms control steps)")
     t.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="hidden layer sizes")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--envs", type=int, default=8, help="arena copies stepped together")
@@ -86,7 +86,7 @@ def register(subparsers) -> None:
     w.add_argument("--seeds", type=int, default=5, help="training seeds")
     w.add_argument("--first-seed", type=int, default=0)
     w.add_argument("--workers", type=int, default=2, help="training processes at a time")
-    w.add_argument("--frames", type=int, default=100_000, help="training frames per seed")
+    w.add_argument("--frames", type=int, default=200_000, help="training frames per seed")
     w.add_argument(
         "--checkpoint",
         choices=["final", "best"],

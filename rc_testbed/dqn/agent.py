@@ -34,7 +34,10 @@ GREEDY_NETWORKS = ("target", "online")
 class DQNConfig:
     """Everything a training run needs; saved as config.json and inside every checkpoint."""
 
-    frames: int = 100_000  # environment frames (control steps, 40 ms each) to train for
+    # Environment frames (control steps, 40 ms each) to train for. With the rule's demonstrations, over
+    # 5 seeds, 200,000 put every seed above the rule (IQM 48.7 m) and 100,000 four of five (47.8 m);
+    # a run is 6-7 min with two at once on 2 cores (README).
+    frames: int = 200_000
     observe_frames: int = 1_000  # frames of pure exploration before the first update (the report's 1000)
     n_envs: int = 8  # arena copies stepped together (more decorrelated data per network forward pass)
     hidden: tuple[int, ...] = (256, 256)  # the report compared 128x128 .. 1024x1024; 256x256 looked best
@@ -59,7 +62,7 @@ class DQNConfig:
     # True scored an IQM of 34.5 m against 39.6 m (README), so the saturating rates stay the default.
     rates_per_step: bool = False
     lr_end: float | None = 5e-5  # linear decay of the learning rate to this by the last frame (None: constant)
-    buffer_capacity: int = 100_000  # transitions (a whole default run)
+    buffer_capacity: int = 100_000  # transitions: a whole default run (a decision is action_repeat frames)
     frames_per_update: int = 2  # one gradient step per this many transitions (copy-decisions) stored
     target_update_every: int = 1_000  # updates between hard target copies (used when tau is None)
     tau: float | None = 0.005  # Polyak rate per update (None: hard copies every target_update_every)
