@@ -75,8 +75,9 @@ class DQNConfig:
     # drives `demo_frames` control steps in arena copies of its own before training, kept apart from
     # the agent's replay; `pretrain_updates` updates learn from them alone, then `demo_ratio` of every
     # batch is theirs, and on those a large-margin loss (weight `margin_weight`) asks the rule's action
-    # to be worth `margin` more than any other. 0 demo frames: plain DQN (pretrain_updates then do nothing). Over 5 seeds (README) the
-    # demonstrations took the IQM from 37.7 m to 40.9 m at 4 steps a decision, and to 47.8 m at 2.
+    # to be worth `margin` more than any other. 0 demo frames: plain DQN (pretrain_updates then do
+    # nothing). Over 5 seeds (README) the demonstrations took the IQM from 37.7 m to 40.9 m at 4 steps
+    # a decision, and from 33.8 m to 47.8 m at 2.
     demo_frames: int = 20_000
     pretrain_updates: int = 2_000
     demo_ratio: float = 0.25
@@ -137,7 +138,8 @@ class DQNConfig:
         if not 0 <= self.demo_ratio < 1:
             raise ValueError(f"demo_ratio must be in [0, 1), got {self.demo_ratio}")
         if self.demo_frames and (self.recurrent or self.mirror):
-            # The rule breaks a tie between the side rays to the left, so its mirror is not itself.
+            # The demonstrations are transitions, not the recurrent network's stored episodes, and
+            # the rule's mirror image is not the rule (see rule_feature below).
             raise ValueError(
                 "demonstrations (demo_frames > 0, the default) train the MLP without mirror: "
                 "set demo_frames=0 for a recurrent or mirrored agent"
