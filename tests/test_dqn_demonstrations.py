@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from rc_testbed.dqn import DQNAgent, DQNConfig
-from rc_testbed.dqn.demonstrations import DEMO_STREAM, collect_rule_demonstrations, large_margin_loss, mixed_batch
+from rc_testbed.dqn import DQNAgent, DQNConfig, demonstrations
+from rc_testbed.dqn.demonstrations import DEMO_STREAM, collect_demonstrations, large_margin_loss, mixed_batch
 from rc_testbed.dqn.env import VecArena, state_dim
 from rc_testbed.dqn.replay import ReplayBuffer
 from rc_testbed.dqn.rule import rule_action
@@ -18,9 +18,9 @@ from rc_testbed.dqn.train import train
 TASK = {"n_obstacles": 1, "other_car": False, "time_limit_s": 4.0}
 
 
-def _demos(frames: int = 400, action_repeat: int = 2, n_step: int = 3):
-    arena = VecArena(2, 0, TASK, history=3, action_repeat=action_repeat, stream=DEMO_STREAM)
-    return collect_rule_demonstrations(arena, frames, n_step, 0.99**action_repeat)
+def _demos(frames: int = 400, action_repeat: int = 2, n_step: int = 3, demonstrator: str = "rule", task=TASK):
+    arena = VecArena(2, 0, task, history=3, action_repeat=action_repeat, stream=DEMO_STREAM)
+    return collect_demonstrations(arena, frames, n_step, 0.99**action_repeat, demonstrator)
 
 
 def test_the_margin_loss_is_zero_only_where_the_experts_action_leads_by_the_margin():
@@ -55,6 +55,27 @@ def test_the_demonstrations_are_the_rules_own_decisions_in_arenas_apart_from_the
     assert not np.array_equal(stored[:2], agent_first)
 
 
+def test_the_planners_demonstrations_are_its_own_choices_on_the_agents_states(monkeypatch):
+    chosen: dict[bytes, int] = {}
+
+    class RecordingPlanner(demonstrations.PrivilegedPlanner):
+        def __call__(self, state) -> int:
+            action = super().__call__(state)
+            chosen[np.asarray(state, dtype=np.float32).tobytes()] = action
+            return action
+
+    monkeypatch.setattr(demonstrations, "PrivilegedPlanner", RecordingPlanner)
+    crowded = {**TASK, "n_obstacles": 3}
+    buffer, _ = _demos(frames=300, demonstrator="planner", task=crowded)
+    stored, actions = buffer.states[: len(buffer)], buffer.actions[: len(buffer)]
+    # Every stored transition is a state the planner was shown (the agent's rays, not the arena's
+    # truth) with the action the planner chose on it.
+    assert [chosen[s.tobytes()] for s in stored] == actions.tolist()
+    assert any(a != rule_action(s) for s, a in zip(stored, actions)), "the planner acted as the rule: no test"
+    with pytest.raises(ValueError, match="demonstrator must be one of"):
+        _demos(frames=10, demonstrator="teacher")
+
+
 def test_a_mixed_batch_takes_its_share_of_demonstrations_and_flags_them():
     rng = np.random.default_rng(0)
     dim = state_dim(1)
@@ -75,11 +96,14 @@ def test_demonstration_settings_are_checked_and_old_runs_load_without_them():
     with pytest.raises(ValueError, match="demo_frames=0"):
         DQNConfig(recurrent=16)
     assert DQNConfig(recurrent=16, demo_frames=0).pretrain_updates == 2_000  # without demonstrations: unused
+    with pytest.raises(ValueError, match="demonstrator must be one of"):
+        DQNConfig(demonstrator="human")
     with pytest.raises(ValueError, match="demo_ratio"):
         DQNConfig(demo_frames=100, demo_ratio=1.0)
-    legacy = {k: v for k, v in DQNConfig().to_dict().items() if k not in ("demo_frames", "pretrain_updates")}
+    new_fields = ("demo_frames", "pretrain_updates", "demonstrator")
+    legacy = {k: v for k, v in DQNConfig(demonstrator="planner").to_dict().items() if k not in new_fields}
     old = DQNConfig.from_dict(legacy)
-    assert old.demo_frames == 0 and old.pretrain_updates == 0
+    assert old.demo_frames == 0 and old.pretrain_updates == 0 and old.demonstrator == "rule"
 
 
 def _rule_lead(agent: DQNAgent, states: np.ndarray) -> tuple[float, np.ndarray]:

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from rc_testbed.atomic import save_torch_atomic
 from rc_testbed.config import from_dict
 from rc_testbed.dqn.actions import N_ACTIONS, ActionConfig
-from rc_testbed.dqn.demonstrations import large_margin_loss
+from rc_testbed.dqn.demonstrations import DEMONSTRATORS, large_margin_loss
 from rc_testbed.dqn.env import state_dim
 from rc_testbed.dqn.network import QNetwork
 from rc_testbed.dqn.recurrent import RecurrentQNetwork, sequence_targets
@@ -83,6 +83,12 @@ class DQNConfig:
     demo_ratio: float = 0.25
     margin: float = 0.8
     margin_weight: float = 1.0
+    # Who demonstrates: "rule", the hand rule the agent is scored against, or "planner", the privileged
+    # planner (dqn/privileged.py), which sees every obstacle's true state while the agent acts on its
+    # rays alone (a teacher that sees more, as in learning by cheating). The planner's choices rest on
+    # what the rays do not show: its demonstrations took two seeds to 26.3 m against the rule's 40.5 m
+    # (README), so the rule stays the default.
+    demonstrator: str = "rule"
     # GRU size of a recurrent Q-network (0: the MLP). It carries a memory between decisions and
     # trains on stored episodes: windows of burn_in decisions that only warm it up, then
     # sequence_length decisions with a loss, sequences_per_batch windows an update (recurrent.py).
@@ -135,6 +141,8 @@ class DQNConfig:
             raise ValueError("need recurrent >= 0, sequence_length >= 1, burn_in >= 0 and sequences_per_batch >= 1")
         if self.demo_frames < 0 or self.pretrain_updates < 0 or self.margin < 0 or self.margin_weight < 0:
             raise ValueError("demo_frames, pretrain_updates, margin and margin_weight must be >= 0")
+        if self.demonstrator not in DEMONSTRATORS:
+            raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
         if not 0 <= self.demo_ratio < 1:
             raise ValueError(f"demo_ratio must be in [0, 1), got {self.demo_ratio}")
         if self.demo_frames and (self.recurrent or self.mirror):
@@ -183,6 +191,7 @@ LEGACY_DEFAULTS = {
     "rule_feature": False,
     "demo_frames": 0,
     "pretrain_updates": 0,
+    "demonstrator": "rule",
 }
 
 

@@ -1,4 +1,4 @@
-"""The hand rule as a demonstrator (DQfD, Hester et al. 2018): its transitions, a mixed batch, the margin loss.
+"""A demonstrator's transitions for DQfD (Hester et al. 2018), a mixed batch, the margin loss.
 
 Deep Q-learning from Demonstrations keeps a demonstrator's transitions in a buffer of
 their own, learns from them alone for a while before the agent acts, and then takes
@@ -7,9 +7,13 @@ the demonstrator's action to be worth `margin` more than any other action, so th
 greedy policy starts as the demonstrator's and leaves it only where the TD targets of
 the agent's own experience say another action is worth more than that margin.
 
-Here the demonstrator is the report's hand rule (dqn/rule.py), deciding as often as the
-agent does (it holds each action for `action_repeat` control steps, as the agent's
-transitions do), in arena copies seeded apart from the agent's (`DEMO_STREAM`).
+The demonstrator is the report's hand rule (dqn/rule.py), or the privileged planner
+(dqn/privileged.py), which reads every obstacle's true state: a teacher that sees more
+than its student, as in learning by cheating (Chen et al. 2019). The student still
+acts on its three rays alone; only its demonstrations come from the planner. Either
+decides as often as the agent does (it holds each action for `action_repeat` control
+steps, as the agent's transitions do), in arena copies seeded apart from the agent's
+(`DEMO_STREAM`).
 """
 
 from __future__ import annotations
@@ -18,10 +22,12 @@ import numpy as np
 import torch
 
 from rc_testbed.dqn.env import VecArena
+from rc_testbed.dqn.privileged import PrivilegedPlanner
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer
 from rc_testbed.dqn.rule import rule_action
 
 DEMO_STREAM = 1  # VecArena's seed stream for the demonstrator's copies (the agent's copies have none)
+DEMONSTRATORS = ("rule", "planner")
 
 
 def large_margin_loss(q_values: torch.Tensor, expert_actions: torch.Tensor, margin: float) -> torch.Tensor:
@@ -36,16 +42,25 @@ def large_margin_loss(q_values: torch.Tensor, expert_actions: torch.Tensor, marg
     return ((q_values + margins).max(dim=1).values - expert_q).mean()
 
 
-def collect_rule_demonstrations(
-    envs: VecArena, frames: int, n_step: int, gamma_per_decision: float
+def collect_demonstrations(
+    envs: VecArena, frames: int, n_step: int, gamma_per_decision: float, demonstrator: str = "rule"
 ) -> tuple[ReplayBuffer, list]:
-    """The hand rule drives `frames` control steps in `envs`: (its n-step transitions, its episodes).
+    """The demonstrator drives `frames` control steps in `envs`: (its n-step transitions, its episodes).
+
+    `demonstrator` is "rule" (the hand rule on the agent's state) or "planner" (one privileged
+    planner bound to each copy, reading the copy's true state; the stored states are still the
+    agent's, so the agent learns what the planner did from what the rays showed).
 
     `envs` should hold the agent's state history and decision interval, seeded on their own
     stream (DEMO_STREAM), so that the transitions are built exactly as the agent's are (same
     state, same n-step windows) and the two buffers can be mixed in one batch. Closes `envs`.
     """
+    if demonstrator not in DEMONSTRATORS:
+        raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {demonstrator!r}")
     n_envs, repeat = envs.n_envs, envs.action_repeat
+    planners = [PrivilegedPlanner(envs.actions) for _ in range(n_envs)] if demonstrator == "planner" else []
+    for planner, env in zip(planners, envs.envs):
+        planner.bind(env)
     # One transition per decision, and a decision takes at least one frame (fewer than action_repeat
     # only where an episode ends); the last step may run past `frames` by one decision per copy.
     buffer = ReplayBuffer(frames + n_envs * repeat, envs.state_dim)
@@ -55,7 +70,10 @@ def collect_rule_demonstrations(
         states = envs.reset()
         frame = 0
         while frame < frames:
-            chosen = np.array([rule_action(state) for state in states])
+            if planners:
+                chosen = np.array([planner(state) for planner, state in zip(planners, states)])
+            else:
+                chosen = np.array([rule_action(state) for state in states])
             new_states, next_states, rewards, terminals, finished = envs.step(chosen)
             for i in range(n_envs):
                 for transition in windows.add(

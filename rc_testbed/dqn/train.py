@@ -29,7 +29,7 @@ from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.actions import N_ACTIONS
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at, rate_steps
 from rc_testbed.dqn.baselines import Score, rule_action
-from rc_testbed.dqn.demonstrations import DEMO_STREAM, collect_rule_demonstrations, mixed_batch
+from rc_testbed.dqn.demonstrations import DEMO_STREAM, collect_demonstrations, mixed_batch
 from rc_testbed.dqn.env import VecArena, make_env, run_episode, state_dim
 from rc_testbed.dqn.recurrent import EpisodeBuilder, EpisodeReplay
 from rc_testbed.dqn.replay import NStepWindows, ReplayBuffer, mirror_half
@@ -101,13 +101,13 @@ def _arena(config: DQNConfig, stream: int | None = None) -> VecArena:
 
 
 def _demonstrations(agent: DQNAgent, config: DQNConfig, loss_log: _Csv, rng, log) -> tuple[ReplayBuffer | None, dict]:
-    """With `demo_frames`: the hand rule's transitions, after `pretrain_updates` updates on them alone
+    """With `demo_frames`: the demonstrator's transitions, after `pretrain_updates` updates on them alone
     (logged at frame 0), and what they were (for summary.json); (None, {}) without."""
     if not config.demo_frames:
         return None, {}
     t0 = time.perf_counter()
-    demos, episodes = collect_rule_demonstrations(
-        _arena(config, DEMO_STREAM), config.demo_frames, config.n_step, decision_gamma(config)
+    demos, episodes = collect_demonstrations(
+        _arena(config, DEMO_STREAM), config.demo_frames, config.n_step, decision_gamma(config), config.demonstrator
     )
     collect_s = time.perf_counter() - t0
     losses = []
@@ -118,7 +118,7 @@ def _demonstrations(agent: DQNAgent, config: DQNConfig, loss_log: _Csv, rng, log
             losses.clear()
     distances = [e.distance_m for e in episodes]
     log(
-        f"demonstrations: the rule drove {config.demo_frames} frames ({len(episodes)} episodes, mean "
+        f"demonstrations: the {config.demonstrator} drove {config.demo_frames} frames ({len(episodes)} episodes, mean "
         f"{np.mean(distances) if distances else float('nan'):.1f} m) in {collect_s:.0f} s; "
         f"{config.pretrain_updates} updates on them in {time.perf_counter() - t0 - collect_s:.0f} s"
     )
