@@ -86,7 +86,7 @@ class DQNConfig:
     # Who demonstrates: "rule", the hand rule the agent is scored against, or "planner", the privileged
     # planner (dqn/privileged.py), which sees every obstacle's true state while the agent acts on its
     # rays alone (a teacher that sees more, as in learning by cheating). The planner's choices rest on
-    # what the rays do not show: its demonstrations took two seeds to 26.3 m against the rule's 40.5 m
+    # what the rays do not show: over 5 seeds its demonstrations scored 24.9 m against the rule's 40.5 m
     # (README), so the rule stays the default.
     demonstrator: str = "rule"
     # GRU size of a recurrent Q-network (0: the MLP). It carries a memory between decisions and
