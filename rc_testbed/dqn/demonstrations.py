@@ -42,6 +42,18 @@ def large_margin_loss(q_values: torch.Tensor, expert_actions: torch.Tensor, marg
     return ((q_values + margins).max(dim=1).values - expert_q).mean()
 
 
+def _demonstrator_policies(demonstrator: str, envs: VecArena) -> list:
+    """One `policy(state) -> action` per copy of `envs`: the rule, or a planner bound to that copy."""
+    if demonstrator not in DEMONSTRATORS:
+        raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {demonstrator!r}")
+    if demonstrator == "rule":
+        return [rule_action] * envs.n_envs
+    planners = [PrivilegedPlanner(envs.actions) for _ in envs.envs]
+    for planner, env in zip(planners, envs.envs):
+        planner.bind(env)  # as run_episode binds a privileged policy: it reads this copy's true state
+    return planners
+
+
 def collect_demonstrations(
     envs: VecArena, frames: int, n_step: int, gamma_per_decision: float, demonstrator: str = "rule"
 ) -> tuple[ReplayBuffer, list]:
@@ -55,12 +67,8 @@ def collect_demonstrations(
     stream (DEMO_STREAM), so that the transitions are built exactly as the agent's are (same
     state, same n-step windows) and the two buffers can be mixed in one batch. Closes `envs`.
     """
-    if demonstrator not in DEMONSTRATORS:
-        raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {demonstrator!r}")
     n_envs, repeat = envs.n_envs, envs.action_repeat
-    planners = [PrivilegedPlanner(envs.actions) for _ in range(n_envs)] if demonstrator == "planner" else []
-    for planner, env in zip(planners, envs.envs):
-        planner.bind(env)
+    policies = _demonstrator_policies(demonstrator, envs)
     # One transition per decision, and a decision takes at least one frame (fewer than action_repeat
     # only where an episode ends); the last step may run past `frames` by one decision per copy.
     buffer = ReplayBuffer(frames + n_envs * repeat, envs.state_dim)
@@ -70,10 +78,7 @@ def collect_demonstrations(
         states = envs.reset()
         frame = 0
         while frame < frames:
-            if planners:
-                chosen = np.array([planner(state) for planner, state in zip(planners, states)])
-            else:
-                chosen = np.array([rule_action(state) for state in states])
+            chosen = np.array([policy(state) for policy, state in zip(policies, states)])
             new_states, next_states, rewards, terminals, finished = envs.step(chosen)
             for i in range(n_envs):
                 for transition in windows.add(
