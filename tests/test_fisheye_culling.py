@@ -37,13 +37,23 @@ def _inside(points: np.ndarray, forward, up, extents) -> np.ndarray:
     )
 
 
+def _sphere_bounds(radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds that leave the sphere to decide: identity axes, half sizes = radius."""
+    return np.broadcast_to(np.eye(3), (len(radii), 3, 3)), np.repeat(np.asarray(radii, float)[:, None], 3, axis=1)
+
+
+def _random_rotations(rng: np.random.Generator, n: int) -> np.ndarray:
+    q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    return q
+
+
 def test_spheres_are_only_culled_when_wholly_outside():
     _, forward, up, extents = _faces()
     normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
     rng = np.random.default_rng(0)
     centres = rng.uniform(-3, 3, (400, 3))
     radii = rng.uniform(0.01, 1.0, 400)
-    visible = culling.spheres_visible(normals, offsets, centres, radii)
+    visible = culling.bounds_visible(normals, offsets, centres, radii, *_sphere_bounds(radii))
     # Sample each sphere's volume: a culled sphere may have no sample inside the face.
     samples = rng.normal(size=(400, 300, 3))
     samples *= (rng.uniform(0, 1, (400, 300, 1)) ** (1 / 3)) / np.linalg.norm(samples, axis=2, keepdims=True)
@@ -54,6 +64,28 @@ def test_spheres_are_only_culled_when_wholly_outside():
     assert (~visible).sum() > 0.5 * (~inside).sum()
 
 
+def test_boxes_are_only_culled_when_wholly_outside_and_cull_more_than_their_spheres():
+    # Flat and long boxes at random orientations (a car's shell, a wing), with their bounding spheres.
+    _, forward, up, extents = _faces()
+    normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
+    rng = np.random.default_rng(3)
+    n = 400
+    centres = rng.uniform(-2, 2, (n, 3))
+    half_sizes = rng.uniform(0.005, 0.4, (n, 3)) * rng.uniform(0.1, 1.0, (n, 1)) ** np.array([0.0, 1.0, 2.0])
+    axes = _random_rotations(rng, n)
+    radii = np.linalg.norm(half_sizes, axis=1)
+    visible = culling.bounds_visible(normals, offsets, centres, radii, axes, half_sizes)
+    # Points through each box's volume and on its corners.
+    local = rng.uniform(-1, 1, (n, 400, 3))
+    local[:, :8] = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    points = centres[:, None, :] + np.einsum("gij,gpj->gpi", axes, local * half_sizes[:, None, :])
+    inside = _inside(points.reshape(-1, 3), forward, up, extents).reshape(len(forward), n, 400).any(axis=2)
+    assert not (inside & ~visible).any(), "a box with points inside a face was culled"
+    spheres_only = culling.bounds_visible(normals, offsets, centres, radii, *_sphere_bounds(radii))
+    assert not (visible & ~spheres_only).any(), "the box bound may only ever cull more than the sphere"
+    assert (spheres_only & ~visible).sum() > 0.05 * spheres_only.sum(), "the boxes culled nothing the spheres kept"
+
+
 def test_sphere_cases_by_hand():
     faces, forward, up, extents = _faces()
     normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
@@ -61,11 +93,16 @@ def test_sphere_cases_by_hand():
     up_face = [f.name for f in faces].index("up")
     on_axis = np.array([[0.0, 0.0, -2.0]])
     behind = np.array([[0.0, 0.0, 2.0]])
-    assert culling.spheres_visible(normals, offsets, on_axis, np.array([0.1]))[front, 0]
-    assert not culling.spheres_visible(normals, offsets, on_axis, np.array([0.1]))[up_face, 0]
-    assert not culling.spheres_visible(normals, offsets, behind, np.array([0.1])).any()
+
+    def visible(centre, radius):
+        radii = np.array([radius])
+        return culling.bounds_visible(normals, offsets, centre, radii, *_sphere_bounds(radii))
+
+    assert visible(on_axis, 0.1)[front, 0]
+    assert not visible(on_axis, 0.1)[up_face, 0]
+    assert not visible(behind, 0.1).any()
     # Straddling the camera: a big sphere around the eye is in every face.
-    assert culling.spheres_visible(normals, offsets, behind, np.array([2.5])).all()
+    assert visible(behind, 2.5).all()
 
 
 def test_floor_is_culled_only_where_it_cannot_appear():
@@ -230,3 +267,29 @@ def test_sky_sampled_without_mipmaps_looks_the_same():
         assert gl.skip_sky_mipmaps(con, model, cam.face_px), "128 texels over 90 deg: bilinear applies"
         # A sky with many texels per pixel keeps its mipmaps (it would alias).
         assert not gl.skip_sky_mipmaps(con, model, px_per_90deg=model.tex_width[sky[0]] / 2.0)
+
+
+@pytest.mark.render
+def test_a_capsule_whose_end_cap_alone_reaches_into_view_is_drawn():
+    # A capsule along the optical axis beyond the far plane but for the tip of its near end
+    # cap: its box bound must hold the caps (size is radius and half length of the
+    # cylinder part alone), or the tip the camera sees would be culled.
+    radius, half_length, far = 0.4, 1.0, 4.0  # far = zfar x extent
+    centre = far + half_length + 0.5 * radius  # the cylinder part ends 0.5 r past the far plane
+    xml = f"""
+    <mujoco>
+      <statistic extent="2" center="0 0 0"/>
+      <visual><map znear="0.01" zfar="{far / 2}"/><headlight ambient="0 0 0" diffuse="0 0 0" specular="0 0 0"/></visual>
+      <asset><material name="glow" emission="1"/></asset>
+      <worldbody>
+        <camera name="eye" pos="0 0 0"/>
+        <geom type="capsule" size="{radius} {half_length}" pos="0 0 {-centre}" rgba="1 1 1 1" material="glow"/>
+      </worldbody>
+    </mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
+        a, b = culled.render(data)[0], full.render(data)[0]
+    assert b[80, 80].min() > 200, "the tip should show at the image centre"
+    np.testing.assert_array_equal(a, b)

@@ -181,3 +181,30 @@ def test_model_is_not_modified():
     _render(model, [MOUNTS[0]], lens=FisheyeLens(size=32), quality="fast")
     after = (model.vis.quality.offsamples, model.vis.quality.shadowsize, model.light_castshadow.copy())
     assert before[:2] == after[:2] and np.array_equal(before[2], after[2])
+
+
+def test_turning_the_up_and_down_faces_leaves_the_image_alone(monkeypatch):
+    # The up and down faces are rendered a quarter turn about their axes so the atlas has
+    # no unused pixels (cube._FACES); the same rays are sampled, so the image is the same
+    # as with those faces upright, on the project's track scene with both cars in view.
+    from rc_testbed.fisheye import cube
+    from rc_testbed.world.scene import build_model
+
+    model = build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    mounts = ["car0/fisheye", "car1/fisheye"]
+    with FisheyeRenderer(model, mounts) as cam:
+        turned = cam.render(data)
+    upright = tuple(
+        (name, fwd, up, axis, sign)
+        if name not in ("up", "down")
+        else (name, fwd, (0.0, 0.0, 1.0) if name == "up" else (0.0, 0.0, -1.0), "b", -1 if name == "up" else +1)
+        for name, fwd, up, axis, sign in cube._FACES
+    )
+    monkeypatch.setattr(cube, "_FACES", upright)
+    with FisheyeRenderer(model, mounts) as cam:
+        assert cam.atlas_shape[1] > sum(f.width_px for f in cube.make_faces(cam.lens, cam.face_px)) - 1
+        before = cam.render(data)
+    assert np.abs(turned.astype(int) - before.astype(int)).max() <= 1

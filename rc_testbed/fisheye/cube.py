@@ -54,12 +54,18 @@ class Face:
 
 # (name, forward, up, which half of the face looks forward: the face coordinate,
 # "a" or "b", and the sign of the extent that lies towards the optical axis -z).
+# The up and down faces are turned a quarter turn about their axes (their `up` is the
+# mount's +x), so every side face is trimmed along its width: all five faces are as
+# tall as the front one and tile the atlas with no unused pixels, which are read back
+# and sky-painted in every frame all the same (about 5 % of a frame on llvmpipe). Face
+# pixels sample the same rays either way (the pixel grid is symmetric about the face
+# centre), so the images are unchanged.
 _FACES = (
     ("front", (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), None, 0),
     ("right", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", -1),
     ("left", (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", +1),
-    ("up", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), "b", -1),
-    ("down", (0.0, -1.0, 0.0), (0.0, 0.0, -1.0), "b", +1),
+    ("up", (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), "a", +1),
+    ("down", (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), "a", -1),
 )
 
 

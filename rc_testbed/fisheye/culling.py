@@ -4,7 +4,7 @@ mjr_render draws every geom of the scene in every pass; on llvmpipe each drawn
 geom costs vertex work and, if it is near the camera, a lot of fill, so five
 cube faces pay five times for geoms that most faces never show (the car's own
 body under the camera, the other car, the floor seen from the up face).
-These tests only ever say "invisible" when a geom's bounding volume lies wholly
+These tests only ever say "invisible" when a geom's bounding volumes lie wholly
 outside a face's frustum, so skipping those geoms leaves the image unchanged.
 They ignore shadows and reflections, which can bring off-screen geoms on screen:
 callers must not cull when either is on.
@@ -50,12 +50,30 @@ def frustum_planes(
     return normals, offsets
 
 
-def spheres_visible(normals: np.ndarray, offsets: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """(F, G) bool: may sphere g (centre (G, 3) in the mount frame, radius (G,)) appear in face f?"""
+def bounds_visible(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    axes: np.ndarray,
+    half_sizes: np.ndarray,
+) -> np.ndarray:
+    """(F, G) bool: may geom g appear in face f?
+
+    Each geom is bounded twice about its centre (G, 3): by a sphere of `radii` (G,) and
+    by an oriented box with `axes` (G, 3, 3, columns = the box's axes) and `half_sizes`
+    (G, 3). A geom is wholly outside a plane when its centre lies further out than the
+    smaller of the two bounds' extents towards that plane (for the box, the sum over its
+    axes of half size times |normal . axis|). The box is what culls a flat or long geom
+    (a car's body shell, a wheel) whose sphere reaches far beyond it; for a geom without
+    one, half sizes equal to its radius give a cube around the sphere, never the smaller.
+    """
     f, k, _ = normals.shape
-    dist = normals.reshape(f * k, 3) @ np.asarray(centres, float).T + offsets.reshape(f * k, 1)  # (F*6, G)
-    outside = dist.reshape(f, k, -1) > np.asarray(radii, float)
-    visible: np.ndarray = ~outside.any(axis=1)
+    planes = normals.reshape(f * k, 3)
+    dist = planes @ np.asarray(centres, float).T + offsets.reshape(f * k, 1)  # (F*6, G)
+    box_extent = (np.abs(np.matmul(planes, axes)) @ np.asarray(half_sizes, float)[:, :, None])[..., 0]  # (G, F*6)
+    extent = np.minimum(box_extent.T, np.asarray(radii, float))
+    visible: np.ndarray = ~(dist > extent).reshape(f, k, -1).any(axis=1)
     return visible
 
 

@@ -30,6 +30,19 @@ from rc_testbed.fisheye.lens import FisheyeLens
 # Plain ints: numpy compares against pybind11 enums ~100x slower.
 _NO_GEOM = int(mujoco.mjtGeom.mjGEOM_NONE)
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+# Geom types whose scene `size` is the half size of a box holding them (a capsule's box
+# is longer by its radius); any other type is bounded by its sphere alone.
+_BOXED = tuple(
+    int(t)
+    for t in (
+        mujoco.mjtGeom.mjGEOM_BOX,
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+    )
+)
 _OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 _SKYBOX_FLAG = mujoco.mjtRndFlag.mjRND_SKYBOX
 SKY_MODES = ("auto", "mujoco")
@@ -118,7 +131,7 @@ class FisheyeRenderer:
         self.cull = bool(cull)
         self._frusta_key: tuple[float, float] | None = None
         self._cull_key: tuple[object, ...] | None = None
-        self._cull_cache: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.empty(0, int),) * 2 + (np.empty(0),)
+        self._cull_cache: tuple[np.ndarray, ...] = (np.empty(0, int),) * 2 + (np.empty(0), np.empty((0, 3)))
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
@@ -327,8 +340,9 @@ class FisheyeRenderer:
             return None
         t = self._geom_table[: scene.ngeom]
         types = t["type"]
-        plane_idx, sphere_idx, radii = self._cull_layout(t, far)
-        sphere_centres = t["pos"][sphere_idx].astype(float)
+        plane_idx, bounded_idx, radii, half_sizes = self._cull_layout(t, far)
+        centres = t["pos"][bounded_idx].astype(float)
+        geom_axes = t["mat"][bounded_idx].reshape(-1, 3, 3).astype(float)  # row-major: columns are the geom's axes
         plane_points = t["pos"][plane_idx].astype(float)
         plane_normals = t["mat"][plane_idx][:, [2, 5, 8]].astype(float)  # row-major 3x3: the z column
         normals, offsets, corners = self._face_frusta(near, far)
@@ -337,9 +351,9 @@ class FisheyeRenderer:
         for m in range(len(self._cam_ids)):
             rows = slice(m * n_faces, (m + 1) * n_faces)  # viewports are laid out mount by mount
             # World -> mount frame: rot's columns are the mount's axes.
-            if len(sphere_idx):
-                seen[rows, sphere_idx] = culling.spheres_visible(
-                    normals, offsets, (sphere_centres - pos[m]) @ rot[m], radii
+            if len(bounded_idx):
+                seen[rows, bounded_idx] = culling.bounds_visible(
+                    normals, offsets, (centres - pos[m]) @ rot[m], radii, np.matmul(rot[m].T, geom_axes), half_sizes
                 )
             if len(plane_idx):
                 seen[rows, plane_idx] = culling.planes_visible(
@@ -347,28 +361,36 @@ class FisheyeRenderer:
                 )
         return types.copy(), np.where(seen, types, _NO_GEOM).astype(np.int32)
 
-    def _cull_layout(self, table: np.ndarray, far: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(plane indices, bounded-geom indices, their padded radii) of the scene's geoms.
+    def _cull_layout(self, table: np.ndarray, far: float) -> tuple[np.ndarray, ...]:
+        """(plane indices, bounded-geom indices, their padded radii, their padded box half sizes (G, 3)).
 
-        Only the model's own geoms are culled (bounded by modelrbound about pos, or a
-        plane); decorations, sites and the rest are always drawn. Which geoms those are
-        changes only when the scene's list does, so the answer is kept until then.
+        Only the model's own geoms are culled (bounded by modelrbound about pos and, for
+        the primitive shapes, by the box their size describes; or a plane); decorations,
+        sites and the rest are always drawn. Which geoms those are changes only when the
+        scene's list does, so the answer is kept until then.
         """
         key = (
             table["objtype"].tobytes(),
             table["objid"].tobytes(),
             table["type"].tobytes(),
             table["modelrbound"].tobytes(),
+            table["size"].tobytes(),
             far,
         )
         if self._cull_key != key:
             types, objtypes, objids, rbounds = table["type"], table["objtype"], table["objid"], table["modelrbound"]
             model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
             plane_idx = np.flatnonzero(model_geom & (types == _PLANE))
-            sphere_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
+            bounded_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
+            radii = rbounds[bounded_idx].astype(float)
+            bounded_types = types[bounded_idx]
+            half_sizes = table["size"][bounded_idx].astype(float)
+            half_sizes[bounded_types == _CAPSULE, 2] += half_sizes[bounded_types == _CAPSULE, 0]  # the end caps
+            unboxed = ~np.isin(bounded_types, _BOXED)
+            half_sizes[unboxed] = radii[unboxed, None]  # a cube around the sphere: the sphere decides
             # The scene stores float32: pad the bounds by far more than its rounding.
-            radii = rbounds[sphere_idx].astype(float) * (1.0 + 1e-4) + 1e-6 * far
-            self._cull_cache = (plane_idx, sphere_idx, radii)
+            pad = (1.0 + 1e-4, 1e-6 * far)
+            self._cull_cache = (plane_idx, bounded_idx, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
             self._cull_key = key
         return self._cull_cache
 
