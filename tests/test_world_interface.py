@@ -210,11 +210,13 @@ def test_splitting_the_control_step_at_events_changes_no_trajectory(monkeypatch)
     np.testing.assert_array_equal(run(False), run(True))
 
 
+@pytest.mark.parametrize("integrator", ["model's", "RK4"])
 @pytest.mark.parametrize("watched", [False, True])
-def test_our_physics_step_is_dm_controls_own_step_bit_for_bit(monkeypatch, watched):
+def test_our_physics_step_is_dm_controls_own_step_bit_for_bit(monkeypatch, watched, integrator):
     """RCPhysics runs a control step as whole `mj_step`s between one `mj_step2` and one `mj_step1`
     (in chunks between events, or one physics step at a time near a car, reading every state's
-    contacts); dm_control's legacy step, chunk by chunk or step by step, is the reference."""
+    contacts); dm_control's legacy step, chunk by chunk or step by step, is the reference. With
+    RK4, which dm_control steps whole, set before a reset as the physics reads it there."""
     from dm_control import mujoco as dm_mujoco
 
     from rc_testbed.suite.physics import RCPhysics
@@ -243,6 +245,8 @@ def test_our_physics_step_is_dm_controls_own_step_bit_for_bit(monkeypatch, watch
         env = suite.load("track", "overtake_straight", task_kwargs={"random": 5, "randomization": True})
         if watched:
             monkeypatch.setattr(env.physics.contact_watch, "in_reach", lambda *a: True)
+        if integrator == "RK4":
+            env.physics.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
         env.reset()
         # Car 0 starts against car 1's tail: contacts come and go inside the control steps.
         other = env.physics.car_states()[1]

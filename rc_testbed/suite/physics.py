@@ -27,6 +27,7 @@ class RCPhysics(dm_mujoco.Physics):
     _touched: set[tuple[int, int]]
     _cache_key: tuple[float, bytes, bytes] | None  # the physical state `_cache` was computed for
     _cache: dict[str, list]  # "states", "contacts": what was read at that state
+    _first_half_reused: bool  # `_reuses_first_half()`, read at each reset
 
     @classmethod
     def from_scene(cls, model: mujoco.MjModel, track: Track) -> RCPhysics:
@@ -41,6 +42,7 @@ class RCPhysics(dm_mujoco.Physics):
         )
         physics._touched = set()
         physics._cache_key, physics._cache = None, {}
+        physics._first_half_reused = physics._reuses_first_half()
         return physics
 
     def start_interfaces(self, profile: InterfaceProfile, rng: np.random.Generator) -> None:
@@ -146,7 +148,7 @@ class RCPhysics(dm_mujoco.Physics):
         to dm_control's own step bit for bit).
         """
         model, data = self.model.ptr, self.data.ptr
-        legacy, first = self.legacy_step, self._reuses_first_half()
+        legacy, first = self.legacy_step, self._first_half_reused
         remaining = nstep
         while remaining:
             now = data.time
@@ -176,7 +178,7 @@ class RCPhysics(dm_mujoco.Physics):
         step would read them with an `mj_step1` after every physics step, but with one in all.
         """
         model, data = self.model.ptr, self.data.ptr
-        legacy, split = self.legacy_step, self._reuses_first_half()
+        legacy, split = self.legacy_step, self._first_half_reused
         touched, contacts = self._touched, self.fleet.contacts
         for k in range(nstep):
             self._apply_due(data.time)
@@ -192,6 +194,9 @@ class RCPhysics(dm_mujoco.Physics):
     def reset(self, keyframe_id=None) -> None:
         self._touched = set()
         self._cache_key = None
+        # Read once an episode rather than at every step (the model's options are a new wrapper
+        # at each read): a change of integrator takes effect at the next reset.
+        self._first_half_reused = self._reuses_first_half()
         self.interfaces = []  # commands of a previous episode never reach this one
         super().reset(keyframe_id)
 

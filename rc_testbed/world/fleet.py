@@ -23,9 +23,13 @@ CAR_HALF_WIDTH_M = 0.15
 CAR_HALF_LENGTH_M = 0.24
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class CarState:
-    """One car's state in world and track coordinates (SI units)."""
+    """One car's state in world and track coordinates (SI units).
+
+    Slots: a task builds one per car and physical state, and a frozen dataclass with
+    slots constructs in half the time of one with a `__dict__`.
+    """
 
     index: int
     x_m: float
