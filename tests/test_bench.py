@@ -109,11 +109,12 @@ def test_physics_bench_sets_each_task_against_raw_mujoco_on_its_own_model():
         # that timed raw MuJoCo twice, or the task twice, would give 1.
         assert 0.02 < fraction < 0.98, (task, fraction)
         assert figures[f"physics.task.{task}.raw_steps_per_s"] > figures[f"physics.task.{task}.steps_per_s"]
-    # The floor without the task's own work is above the whole task (it does less in the same loop).
-    assert (
-        figures["physics.task.lane_keep.no_task_work_fraction_of_raw"]
-        > figures["physics.task.lane_keep.fraction_of_raw"]
-    )
+    # The floor without the task's own work is above the whole task (it does less in the same loop),
+    # and so is the least Python step; neither is free.
+    whole = figures["physics.task.lane_keep.fraction_of_raw"]
+    assert figures["physics.task.lane_keep.no_task_work_fraction_of_raw"] > whole
+    assert whole < figures["physics.task.lane_keep.least_python_step_fraction_of_raw"] < 0.98
+    assert whole < figures["physics.task.lane_keep.least_task_work_fraction_of_raw"] < 0.98
 
 
 @pytest.mark.render
