@@ -411,14 +411,14 @@ class ObstacleAvoid(RCTask):
         )
         self._write_obstacles(physics)
 
-    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> np.ndarray:
+    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> list[float]:
         """The ego's forward displacement this step (m, signed: reversing subtracts); 0 for car1."""
         ego = states[0]
         xy = np.array([ego.x_m, ego.y_m])
         step = xy - self._last_xy
         self._last_xy = xy
         self.odometer_m += float(np.hypot(*step))
-        delta = np.zeros(self.n_cars)
+        delta = [0.0] * self.n_cars
         delta[0] = float(step @ [np.cos(ego.yaw_rad), np.sin(ego.yaw_rad)])
         return delta
 

@@ -25,6 +25,7 @@ Episode statuses (`task.status`, and `info["status"]` in the Gymnasium adapter):
 from __future__ import annotations
 
 import collections
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, cast
 
@@ -136,12 +137,12 @@ class RCTask(base.Task):
     def after_physics(self, physics: RCPhysics, states: list[CarState], contacts) -> None:
         """Domain bookkeeping after the physics of a control step, before the status is decided."""
 
-    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> np.ndarray:
+    def progress_delta(self, physics: RCPhysics, states: list[CarState]) -> Sequence[float]:
         """Signed distance (m) each car gained this step; along the track, safe at the lap wrap."""
         track, last = physics.track, self._last_s
         s_now = [s.s_m for s in states]
         self._last_s = s_now
-        return np.array([progress_delta_m(track, prev, now) for prev, now in zip(last, s_now)])
+        return [progress_delta_m(track, prev, now) for prev, now in zip(last, s_now)]
 
     def zero_reward_terms(self) -> dict[str, float]:
         return _zero_terms()
@@ -239,9 +240,10 @@ class RCTask(base.Task):
     def after_step(self, physics: RCPhysics) -> None:
         states = self.car_states(physics)
         delta = self.progress_delta(physics, states)
-        self.progress_m += delta
-        top = self.top_speed_mps
-        for car, state in enumerate(states):
+        progress, top = self.progress_m, self.top_speed_mps
+        # Car by car in floats: a numpy array of one or two cars costs more than the sums.
+        for car, (state, gained) in enumerate(zip(states, delta)):
+            progress[car] += gained
             if state.speed_mps > top[car]:
                 top[car] = state.speed_mps
         contacts = physics.contacts()
@@ -270,10 +272,11 @@ class RCTask(base.Task):
         observations = []
         for agent in range(self.common.agents):
             ego = states[agent]
-            obs = collections.OrderedDict()
-            obs["speed"] = np.array([ego.speed_mps])
-            obs["pose"] = np.array([ego.x_m, ego.y_m, ego.yaw_rad])
-            obs["progress"] = np.array([self.progress_m[agent]])
+            obs = collections.OrderedDict(
+                speed=np.array([ego.speed_mps]),
+                pose=np.array([ego.x_m, ego.y_m, ego.yaw_rad]),
+                progress=np.array([self.progress_m[agent]]),
+            )
             obs.update(self.domain_observations(physics, agent, states))
             if images is not None:
                 obs["fisheye"] = images[agent].copy()
