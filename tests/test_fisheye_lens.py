@@ -90,10 +90,14 @@ def test_tables_sample_inside_the_faces_rendered_region(model):
     side = [f for f in faces if f.name != "front"]
     # Side faces are trimmed to a little over their front half.
     assert all(min(f.width_px, f.height_px) < 0.6 * faces[0].width_px for f in side)
-    # Every face is as tall as the front one, so the atlas holds no pixel no face draws.
-    assert {f.height_px for f in faces} == {faces[0].width_px}
     vps, w, h = cube.layout(faces, 2)
-    assert w * h == 2 * sum(f.width_px * f.height_px for f in faces)
+    # The up and down faces share a column: the atlas is a tenth bigger than its faces (a
+    # quarter with every face side by side), and no two viewports overlap.
+    assert w * h <= 1.1 * 2 * sum(f.width_px * f.height_px for f in faces)
+    covered = np.zeros((h, w), int)
+    for vp in vps:
+        covered[vp.y : vp.y + vp.face.height_px, vp.x : vp.x + vp.face.width_px] += 1
+    assert covered.max() == 1
     mx, my = cube.lookup_tables(lens, vps, 2)
     inside = np.tile(lens.inside_mask(), (2, 1))
     assert mx.shape == (2 * lens.size, lens.size)

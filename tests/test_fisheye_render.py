@@ -183,10 +183,11 @@ def test_model_is_not_modified():
     assert before[:2] == after[:2] and np.array_equal(before[2], after[2])
 
 
-def test_turning_the_up_and_down_faces_leaves_the_image_alone(monkeypatch):
-    # The up and down faces are rendered a quarter turn about their axes so the atlas has
-    # no unused pixels (cube._FACES); the same rays are sampled, so the image is the same
-    # as with those faces upright, on the project's track scene with both cars in view.
+def test_stacking_faces_in_the_atlas_changes_the_image_by_at_most_two_levels(monkeypatch):
+    # The trimmed up and down faces share one atlas column (cube.layout). A face drawn at
+    # another place in the buffer rasterises a hair differently (llvmpipe's viewport
+    # transform rounds otherwise), so a few pixels may move by a level or two, never more,
+    # against every face side by side, on the track scene with both mounts.
     from rc_testbed.fisheye import cube
     from rc_testbed.world.scene import build_model
 
@@ -196,15 +197,21 @@ def test_turning_the_up_and_down_faces_leaves_the_image_alone(monkeypatch):
     mujoco.mj_forward(model, data)
     mounts = ["car0/fisheye", "car1/fisheye"]
     with FisheyeRenderer(model, mounts) as cam:
-        turned = cam.render(data)
-    upright = tuple(
-        (name, fwd, up, axis, sign)
-        if name not in ("up", "down")
-        else (name, fwd, (0.0, 0.0, 1.0) if name == "up" else (0.0, 0.0, -1.0), "b", -1 if name == "up" else +1)
-        for name, fwd, up, axis, sign in cube._FACES
-    )
-    monkeypatch.setattr(cube, "_FACES", upright)
+        stacked = cam.render(data).astype(int)
+        assert cam.atlas_shape == (2 * 112, 316)  # 418 x 102 a mount side by side
+
+    def side_by_side(faces, n_mounts):
+        row_h, viewports = max(f.height_px for f in faces), []
+        for m in range(n_mounts):
+            x = 0
+            for f in faces:
+                viewports.append(cube.Viewport(m, f, x, m * row_h))
+                x += f.width_px
+        return viewports, sum(f.width_px for f in faces), n_mounts * row_h
+
+    monkeypatch.setattr(cube, "layout", side_by_side)
     with FisheyeRenderer(model, mounts) as cam:
-        assert cam.atlas_shape[1] > sum(f.width_px for f in cube.make_faces(cam.lens, cam.face_px)) - 1
-        before = cam.render(data)
-    assert np.abs(turned.astype(int) - before.astype(int)).max() <= 1
+        before = cam.render(data).astype(int)
+    difference = np.abs(stacked - before).max(axis=-1)
+    assert difference.max() <= 2
+    assert (difference > 0).mean() < 0.005

@@ -8,7 +8,8 @@ halves its cost. Every face is rendered with `pad_px` extra pixels on its border
 so bilinear sampling at a face edge never reads a neighbouring face's pixels.
 
 All faces of all mounts share one atlas (one offscreen buffer, one readback): one
-row per mount, faces side by side. Atlas coordinates here are OpenGL's: x right,
+band per mount, faces side by side, the up and down faces of a lens a little past
+180 degrees stacked in one column (`columns`). Atlas coordinates here are OpenGL's: x right,
 y *up* from the bottom row, which is the row order `mjr_readPixels` returns, so the
 tables index the buffer exactly as read, with no flip.
 
@@ -54,19 +55,18 @@ class Face:
 
 # (name, forward, up, which half of the face looks forward: the face coordinate,
 # "a" or "b", and the sign of the extent that lies towards the optical axis -z).
-# The up and down faces are turned a quarter turn about their axes (their `up` is the
-# mount's +x), so every side face is trimmed along its width: all five faces are as
-# tall as the front one and tile the atlas with no unused pixels, which are read back
-# and sky-painted in every frame all the same (about 5 % of a frame on llvmpipe). Face
-# pixels sample the same rays either way (the pixel grid is symmetric about the face
-# centre), so the images are unchanged.
 _FACES = (
     ("front", (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), None, 0),
     ("right", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", -1),
     ("left", (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), "a", +1),
-    ("up", (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), "a", +1),
-    ("down", (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), "a", -1),
+    ("up", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), "b", -1),
+    ("down", (0.0, -1.0, 0.0), (0.0, 0.0, -1.0), "b", +1),
 )
+# Two faces of equal width share an atlas column, one above the other, when the pair is at
+# most this much taller than the tallest face (the trimmed up and down faces of a lens a
+# little past 180 deg): the row of faces side by side left a fifth of the atlas undrawn,
+# which is read back and sky-painted every frame all the same.
+_STACK_SLACK = 1.15
 
 
 def default_face_px(lens: FisheyeLens) -> int:
@@ -120,20 +120,43 @@ class Viewport:
     y: int
 
 
-def layout(faces: list[Face], n_mounts: int) -> tuple[list[Viewport], int, int]:
-    """Place every face of every mount in one atlas: one row per mount.
+def columns(faces: list[Face]) -> list[list[Face]]:
+    """The faces in atlas columns, in order: a face goes on top of the previous column's single
+    face when both are as wide and the two stay within `_STACK_SLACK` of the tallest face."""
+    tallest = max(f.height_px for f in faces)
+    cols: list[list[Face]] = []
+    for f in faces:
+        last = cols[-1] if cols else []
+        if (
+            len(last) == 1
+            and last[0].width_px == f.width_px
+            and last[0].height_px + f.height_px <= _STACK_SLACK * tallest
+        ):
+            last.append(f)
+        else:
+            cols.append([f])
+    return cols
 
-    Returns (viewports, atlas_width_px, atlas_height_px).
+
+def layout(faces: list[Face], n_mounts: int) -> tuple[list[Viewport], int, int]:
+    """Place every face of every mount in one atlas: one band of columns per mount.
+
+    Faces keep their orientation (a face turned in the atlas rasterises its edges a hair
+    differently). Returns (viewports, atlas_width_px, atlas_height_px).
     """
-    row_h = max(f.height_px for f in faces)
-    width = sum(f.width_px for f in faces)
+    cols = columns(faces)
+    band_h = max(sum(f.height_px for f in col) for col in cols)
+    width = sum(col[0].width_px for col in cols)
     viewports = []
     for m in range(n_mounts):
         x = 0
-        for f in faces:
-            viewports.append(Viewport(m, f, x, m * row_h))
-            x += f.width_px
-    return viewports, width, n_mounts * row_h
+        for col in cols:
+            y = m * band_h
+            for f in col:
+                viewports.append(Viewport(m, f, x, y))
+                y += f.height_px
+            x += col[0].width_px
+    return viewports, width, n_mounts * band_h
 
 
 def lookup_tables(lens: FisheyeLens, viewports: list[Viewport], n_mounts: int) -> tuple[np.ndarray, np.ndarray]:
