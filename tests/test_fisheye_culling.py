@@ -213,6 +213,29 @@ def test_world_scene_renders_the_same_with_and_without_culling():
 
 
 @pytest.mark.render
+def test_a_randomised_overtake_renders_the_same_with_and_without_culling():
+    # Both cars driving, close, with randomised cameras, light and materials: every frame.
+    from rc_testbed import suite
+    from rc_testbed.gl import apply_render_quality
+
+    env = suite.load("track", "overtake_straight", task_kwargs={"randomization": True, "random": 2, "agents": 2})
+    env.reset()
+    physics = env.physics
+    apply_render_quality(physics.model.ptr, "fast")
+    mounts = ["car0/fisheye", "car1/fisheye"]
+    rng = np.random.default_rng(0)
+    with (
+        FisheyeRenderer(physics.model.ptr, mounts, cull=True) as culled,
+        FisheyeRenderer(physics.model.ptr, mounts, cull=False) as full,
+    ):
+        for _ in range(25):
+            np.testing.assert_array_equal(culled.render(physics.data.ptr), full.render(physics.data.ptr))
+            if env.step([np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.4, 0.9)]) for _ in mounts]).last():
+                break
+    env.close()
+
+
+@pytest.mark.render
 def test_culling_switches_off_with_shadows_and_leaves_the_scene_as_built():
     model = _cluttered_scene()
     data = mujoco.MjData(model)
