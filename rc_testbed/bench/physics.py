@@ -90,13 +90,32 @@ def _task_round(env, commands: np.ndarray) -> tuple[float, float]:
     return task_rate, _raw_round(physics, commands, qpos, qvel)
 
 
+def _restore(physics, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    """Put the task's model back at (qpos, qvel), everything else reset, for a raw loop to start from."""
+    model, data = physics.model.ptr, physics.data.ptr
+    mujoco.mj_resetData(model, data)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    mujoco.mj_forward(model, data)
+
+
+def _bench_env(task: str):
+    """The track task without pixels or a time limit, on the bench's fixed seed."""
+    from rc_testbed import suite
+
+    return suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6})
+
+
+def _commands(controls: int) -> np.ndarray:
+    """Gentle random driving: steering around the lane, mostly forward throttle (cars meet on overtake_*)."""
+    rng = np.random.default_rng(0)
+    return np.column_stack([rng.uniform(-0.2, 0.2, controls), rng.uniform(0.1, 0.5, controls)])
+
+
 def _raw_round(physics, commands: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> float:
     """Control steps/s of raw `mj_step` on the task's model from (qpos, qvel), the same commands."""
     model, data = physics.model.ptr, physics.data.ptr
     fleet = physics.fleet
-    mujoco.mj_resetData(model, data)
-    data.qpos[:], data.qvel[:] = qpos, qvel
-    mujoco.mj_forward(model, data)
+    _restore(physics, qpos, qvel)
     start = time.perf_counter()
     for command in commands:
         # The acting car gets the command; any other car the same (a scripted car would cost Python).
@@ -151,18 +170,14 @@ HOOKS = {"task": None, "none": _without_task_work, "least": _least_task_work}
 def _task_rounds(task: str, controls: int, rounds: int, hooks: str = "task") -> list[tuple[float, float]]:
     """(task, raw) control steps/s of each interleaved round; `hooks` "none": the floor, "least": the
     least task work (see above), "task": the task itself."""
-    from rc_testbed import suite
-
-    env = suite.load("track", task, task_kwargs={"random": 0, "time_limit_s": 1e6})
+    env = _bench_env(task)
     try:
         install = HOOKS[hooks]
         if install is not None:
             install(env)
         env.reset()
         env.step(np.array([0.0, 0.3]))  # first step allocates
-        # Gentle random driving: steering around the lane, mostly forward throttle (cars meet on overtake_*).
-        rng = np.random.default_rng(0)
-        commands = np.column_stack([rng.uniform(-0.2, 0.2, controls), rng.uniform(0.1, 0.5, controls)])
+        commands = _commands(controls)
         return [_task_round(env, commands) for _ in range(rounds)]
     finally:
         env.close()
@@ -218,9 +233,7 @@ def _least_python_round(env, commands: np.ndarray) -> tuple[float, float]:
     model, data = physics.model.ptr, physics.data.ptr
     fleet, track = physics.fleet, physics.track
     car = fleet.handles[0]
-    mujoco.mj_resetData(model, data)
-    data.qpos[:], data.qvel[:] = qpos, qvel
-    mujoco.mj_forward(model, data)
+    _restore(physics, qpos, qvel)
     progress, last_s = 0.0, None
     start = time.perf_counter()
     for command in commands:
@@ -247,13 +260,10 @@ def _least_python_round(env, commands: np.ndarray) -> tuple[float, float]:
 
 
 def _least_python_figure(controls: int, rounds: int) -> Figure:
-    from rc_testbed import suite
-
-    env = suite.load("track", "lane_keep", task_kwargs={"random": 0, "time_limit_s": 1e6})
+    env = _bench_env("lane_keep")
     try:
         env.reset()
-        rng = np.random.default_rng(0)
-        commands = np.column_stack([rng.uniform(-0.2, 0.2, controls), rng.uniform(0.1, 0.5, controls)])
+        commands = _commands(controls)
         fractions = [least / raw for least, raw in (_least_python_round(env, commands) for _ in range(rounds))]
     finally:
         env.close()
