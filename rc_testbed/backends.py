@@ -28,11 +28,12 @@ import hashlib
 import logging
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from rc_testbed import interrupts
 from rc_testbed.atomic import write_atomic
 from rc_testbed.errors import ConfigError, RCTestbedError
 from rc_testbed.workers import pool as worker_pool
@@ -89,12 +90,20 @@ def run_jobs(
     if not jobs:
         return
     if backend.kind == "ray":
-        yield from _run_ray(work, jobs, backend, shared)
+        results = _run_ray(work, jobs, backend, shared)
     elif backend.workers <= 1 or len(jobs) == 1:
-        for job in jobs:
-            yield work(job, shared)
+        results = (work(job, shared) for job in jobs)
     else:
-        yield from _run_pool(work, jobs, backend.workers, shared, recycle_after)
+        results = _run_pool(work, jobs, backend.workers, shared, recycle_after)
+    # A Ctrl-C that a destructor swallowed (rc_testbed.interrupts) still ends the run: before the
+    # first job, and after each result once the caller has kept it (finished work is never dropped).
+    interrupts.raise_if_requested()
+    try:
+        for result in results:
+            yield result
+            interrupts.raise_if_requested()
+    finally:
+        results.close()  # a pool is terminated, Ray tasks cancelled, before the interrupt goes on
 
 
 # ----------------------------------------------------------------------------- local processes
@@ -112,7 +121,7 @@ def _call_with_shared(call: tuple[Callable, Any]) -> Any:
     return work(job, _WORKER_SHARED)
 
 
-def _run_pool(work, jobs: list, workers: int, shared: Any, recycle_after: int | None) -> Iterator:
+def _run_pool(work, jobs: list, workers: int, shared: Any, recycle_after: int | None) -> Generator:
     pool = worker_pool(min(workers, len(jobs)), maxtasksperchild=recycle_after, setup=_set_shared, setup_args=(shared,))
     try:
         yield from pool.imap_unordered(_call_with_shared, [(work, job) for job in jobs])
@@ -193,7 +202,7 @@ def _ray_task(work, job, shared):
     return work(job, shared)
 
 
-def _run_ray(work, jobs: list, backend: Backend, shared: Any) -> Iterator:
+def _run_ray(work, jobs: list, backend: Backend, shared: Any) -> Generator:
     ray = import_ray()
     started = _connect(ray, backend)
     remote = ray.remote(_ray_task).options(

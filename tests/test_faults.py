@@ -188,8 +188,8 @@ def test_a_second_writer_on_one_dataset_is_refused_with_the_holders_pid(tmp_path
     assert second.returncode == 2
     _assert_one_line_error(second.stderr, "collect", f"being written by process {first.pid}")
     os.killpg(first.pid, signal.SIGINT)
-    first.communicate(timeout=120)
-    assert first.returncode == 130
+    _, first_stderr = first.communicate(timeout=120)
+    assert first.returncode == 130, first_stderr[-2000:]
     done = finished_episodes(out)
     for index in done:
         read_episode(out / "episodes" / f"episode_{index:06d}.h5")

@@ -15,7 +15,20 @@ PACKAGE = Path(__file__).resolve().parent.parent / "rc_testbed"
 # Lowest first. A module may import its own subpackage and anything in a lower layer;
 # packages that share a layer do not import each other (the base layer excepted).
 LAYERS: list[set[str]] = [
-    {"__init__", "errors", "atomic", "config", "logs", "paths", "gl", "workers", "backends", "assets", "tasks"},
+    {
+        "__init__",
+        "errors",
+        "atomic",
+        "config",
+        "logs",
+        "paths",
+        "gl",
+        "interrupts",
+        "workers",
+        "backends",
+        "assets",
+        "tasks",
+    },
     {"data", "world", "fisheye"},
     {"export"},  # datasets to other tools' formats (and LeRobot exports back to a Dataset)
     {"drivers"},

@@ -14,7 +14,7 @@ import pkgutil
 import signal
 import sys
 
-from rc_testbed import logs
+from rc_testbed import interrupts, logs
 from rc_testbed.cli import config_file
 
 
@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if getattr(args, "quiet", False) and hasattr(args, "no_progress"):
         args.no_progress = True
+    handling_ctrl_c = interrupts.install()
     try:
         config_file.apply(args, argv)
         result = args.func(args)
@@ -87,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         if err.errno not in _USER_ERRNOS:
             raise
         return _one_line_error(args.command, err)
+    finally:
+        if handling_ctrl_c:
+            interrupts.uninstall()
     return int(result or 0)
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rc_testbed import interrupts
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.dqn.actions import N_ACTIONS
 from rc_testbed.dqn.agent import DQNAgent, DQNConfig, GreedyPolicy, decision_gamma, epsilon_at, lr_at, rate_steps
@@ -168,6 +169,7 @@ def train(config: DQNConfig, out_dir, log=print) -> dict:
     interrupted = False
     try:
         while frame < config.frames:
+            interrupts.raise_if_requested()  # a Ctrl-C a destructor swallowed
             epsilon = epsilon_at(frame, config)
             exploratory = _exploratory_actions(states, config, rng)
             if memory is not None:

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from rc_testbed import interrupts
 from rc_testbed.atomic import remove_stale_temporaries, write_json_atomic
 from rc_testbed.data import open_dataset
 from rc_testbed.data.episodes import episode_source, source_name
@@ -265,6 +266,7 @@ def train(
             leave=False,
         )
         for i, (pixels, labels) in enumerate(bar):
+            interrupts.raise_if_requested()  # a Ctrl-C a destructor swallowed
             lr = lr_at(epoch * len(train_loader) + i, total_steps, config.lr, config.warmup_frac)
             for group in opt.param_groups:
                 group["lr"] = lr

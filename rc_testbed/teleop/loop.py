@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from rc_testbed import interrupts
 from rc_testbed.teleop.controls import ControlConfig, ControlState, Inputs, advance
 from rc_testbed.teleop.session import TeleopSession
 from rc_testbed.teleop.window import CHASE_SIZE
@@ -65,6 +66,7 @@ def drive(
     deadline = time.perf_counter()
     tick = 0
     while not session.done:
+        interrupts.raise_if_requested()  # a Ctrl-C a destructor swallowed
         if before_tick is not None:
             before_tick(tick)
         start = time.perf_counter()
