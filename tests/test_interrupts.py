@@ -117,3 +117,55 @@ def test_collect_keeps_the_episode_a_swallowed_ctrl_c_arrived_in_and_records_no_
     assert status == 130, capsys.readouterr().err
     assert finished_episodes(out) == {0}
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "the command gave Python its handler back"
+
+
+@pytest.mark.parametrize("exporter", ["tub", "lerobot"])
+def test_an_export_stops_at_the_next_episode_after_a_swallowed_ctrl_c_and_leaves_nothing(
+    exporter, monkeypatch, tmp_path
+):
+    from rc_testbed.data.synthetic import make_synthetic_dataset
+
+    if exporter == "lerobot":
+        pytest.importorskip("pyarrow")
+        pytest.importorskip("av")
+        from rc_testbed.export.lerobot import export_lerobot as export
+    else:
+        from rc_testbed.export.tub import export_tub as export
+    source = make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=20, image_size=32, seed=0)
+    seen: list[str] = []
+
+    def swallowed_during_the_second(name: str) -> None:
+        seen.append(name)
+        if len(seen) == 2:
+            monkeypatch.setattr(interrupts, "_requested", True)  # as the handler leaves it
+
+    with pytest.raises(KeyboardInterrupt):
+        export(source, tmp_path / "out", progress=swallowed_during_the_second)
+    assert seen == ["episode_000000.h5", "episode_000001.h5"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"], "no export, finished-looking or temporary"
+
+
+def test_training_stops_at_the_next_batch_after_a_swallowed_ctrl_c_and_keeps_its_finished_epoch(monkeypatch, tmp_path):
+    from rc_testbed.data.synthetic import make_synthetic_dataset
+    from rc_testbed.policy import PolicyConfig, TrainConfig
+    from rc_testbed.policy import train as training
+    from rc_testbed.policy.checkpoint import load_checkpoint
+
+    data = make_synthetic_dataset(tmp_path / "ds", episodes=3, frames=40, image_size=32, seed=0)
+    policy = PolicyConfig(arch="cnn2d", n_frames=1, input_size=64, widths=(4, 4, 4, 4, 4), hidden=8, crop=(0, 1, 0, 1))
+    config = TrainConfig(policy=policy, epochs=3, batch_size=16, augment=False)
+    lr_at, steps = training.lr_at, []
+
+    def swallowed_in_the_first_batch_of_epoch_two(step, total, *args):
+        # The learning rate is looked up once per batch: a hook into the loop without changing it.
+        steps.append(step)
+        if step == total // config.epochs:
+            monkeypatch.setattr(interrupts, "_requested", True)  # as the handler leaves it
+        return lr_at(step, total, *args)
+
+    monkeypatch.setattr(training, "lr_at", swallowed_in_the_first_batch_of_epoch_two)
+    with pytest.raises(KeyboardInterrupt):
+        training.train(config, data, tmp_path / "run", device="cpu", verbose=False)
+    per_epoch = len(steps) - 1
+    assert per_epoch > 0 and steps == list(range(per_epoch + 1)), "no batch after the one the Ctrl-C arrived in"
+    assert load_checkpoint(tmp_path / "run" / "checkpoint.pt")["epoch"] == 1, "the finished epoch is kept"

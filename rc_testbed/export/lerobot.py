@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from rc_testbed import interrupts
 from rc_testbed.atomic import StrPath
 from rc_testbed.data import read_episode
 from rc_testbed.data.reader import dataset_contents
@@ -343,6 +344,7 @@ def _write_episodes(
     """Every car stream of every episode into data/ and videos/, in the reader's flat order."""
     done = _Written()
     for e in indices:
+        interrupts.raise_if_requested()  # a Ctrl-C a destructor swallowed: nothing is kept half-done
         path = episode_path(root, e)
         if progress is not None:
             progress(path.name)

@@ -39,6 +39,7 @@ from typing import IO, Any
 import cv2
 import numpy as np
 
+from rc_testbed import interrupts
 from rc_testbed.atomic import StrPath
 from rc_testbed.data import read_episode, schema
 from rc_testbed.data.reader import dataset_contents
@@ -374,6 +375,7 @@ def _write_episodes(
     base_ms = int(created.timestamp() * 1000)
     frame_ms = int(round(1000.0 / float(meta.get("frame_rate_hz", schema.FRAME_RATE_HZ))))
     for e in indices:
+        interrupts.raise_if_requested()  # a Ctrl-C a destructor swallowed: nothing is kept half-done
         path = episode_path(root, e)
         if progress is not None:
             progress(path.name)
