@@ -72,6 +72,21 @@ def test_a_finished_seed_is_neither_trained_nor_scored_again(tmp_path, monkeypat
     assert again["dqn"]["episodes"] == first["dqn"]["episodes"]
 
 
+def test_a_ctrl_c_in_one_seeds_training_stops_the_sweep_unscored(tmp_path, monkeypatch):
+    trained = []
+
+    def interrupted_training(config, run_dir, log=print):
+        trained.append(config.seed)
+        return {"interrupted": True}  # what train() returns after it caught a Ctrl-C
+
+    monkeypatch.setattr(sweep_module, "train", interrupted_training)
+    monkeypatch.setattr(sweep_module, "choose_checkpoint", lambda *a: pytest.fail("scored a half-trained seed"))
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(tiny_sweep(seeds=3), tmp_path, log=lambda line: None)
+    assert trained == [0], "the seeds after the interrupted one were trained"
+    assert not (tmp_path / "results.json").exists()
+
+
 def test_an_unfinished_seed_is_trained_afresh(tmp_path):
     run = tmp_path / "seed_0"
     run.mkdir()

@@ -141,7 +141,11 @@ def train_and_score(sweep: SweepConfig, seed: int, run_dir: Path, log=print) -> 
     else:
         for stale in list(run_dir.glob("*.pt")) + list(run_dir.glob("*.csv")) + [run_dir / "heldout.json"]:
             stale.unlink(missing_ok=True)
-        train(config, run_dir, log=lambda line: log(f"seed {seed}: {line}"))
+        summary = train(config, run_dir, log=lambda line: log(f"seed {seed}: {line}"))
+        if summary["interrupted"]:
+            # train() keeps a Ctrl-C'd run (interrupted.pt); the sweep stops with it rather than
+            # score a half-trained seed and go on to the next. Run again, it trains this seed afresh.
+            raise KeyboardInterrupt
     cached = run_dir / "heldout.json"
     if cached.exists():
         record = json.loads(cached.read_text())
