@@ -60,8 +60,8 @@ class DemoEvaluation:
 
     trials: int = 10
     tasks: tuple[str, ...] = ("overtake_straight", "overtake_corner", "lane_keep")
-    # Also evaluate the shipped 3D-CNN (assets/policies), made by four DAgger rounds
-    # of this pipeline (tools/train_shipped_policy.sh), on the same seeds.
+    # Also evaluate the shipped 3D-CNN (assets/policies), made by this pipeline with five
+    # DAgger rounds (tools/train_shipped_policy.sh), on the same seeds.
     include_shipped: bool = True
 
 
@@ -260,7 +260,7 @@ def _report(config, shares, metrics, evaluations, timings) -> str:
         "",
         "cnn3d: behavioural cloning on the expert's data; cnn3d_daggerN: fine-tuned after DAgger round N, scored "
         "on held-out collected episodes (the same ones as cnn3d) and held-out DAgger episodes. In the closed-loop "
-        "table, `shipped` is the 3D-CNN in assets/policies (four DAgger rounds of this pipeline, "
+        "table, `shipped` is the 3D-CNN in assets/policies (this pipeline with DART noise and five DAgger rounds, "
         "tools/train_shipped_policy.sh), on the same seeds.",
         "",
         *[f"![loss {name}]({name}/loss.png)" for name in metrics],
