@@ -109,12 +109,17 @@ def test_physics_bench_sets_each_task_against_raw_mujoco_on_its_own_model():
         # that timed raw MuJoCo twice, or the task twice, would give 1.
         assert 0.02 < fraction < 0.98, (task, fraction)
         assert figures[f"physics.task.{task}.raw_steps_per_s"] > figures[f"physics.task.{task}.steps_per_s"]
-    # The floor without the task's own work is above the whole task (it does less in the same loop),
-    # and so is the least Python step; neither is free.
+    # Each variant of the loop does less than the one before it, so each is faster; none is free.
+    # Only orderings with margins far beyond the quick bench's noise are asserted: the whole task
+    # (about 0.62) under the floor without the task's work and under the least Python step (about
+    # 0.87), and the least task work (about 0.72) under that floor, whose loop it runs with more in
+    # it. The whole task against the least task work, the bench's own finding, is left out: with
+    # 3 quick rounds one run of ten reversed them (0.638 against 0.602).
     whole = figures["physics.task.lane_keep.fraction_of_raw"]
-    assert figures["physics.task.lane_keep.no_task_work_fraction_of_raw"] > whole
+    floor = figures["physics.task.lane_keep.no_task_work_fraction_of_raw"]
+    assert whole < floor
     assert whole < figures["physics.task.lane_keep.least_python_step_fraction_of_raw"] < 0.98
-    assert whole < figures["physics.task.lane_keep.least_task_work_fraction_of_raw"] < 0.98
+    assert 0.02 < figures["physics.task.lane_keep.least_task_work_fraction_of_raw"] < floor
 
 
 @pytest.mark.render

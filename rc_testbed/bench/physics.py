@@ -276,7 +276,8 @@ def _least_python_figure(controls: int, rounds: int) -> Figure:
 
 
 def run(quick: bool = False) -> list[Figure]:
-    controls, rounds = (150, 3) if quick else (500, 5)
+    # Quick still takes 5 rounds: with 3 the medians of the loop variants swapped order in 1 run of 10.
+    controls, rounds = (300, 5) if quick else (500, 5)
     figures = _scene_figures(100 if quick else 500)
     for task in TASKS:
         figures += _task_figures(task, controls, rounds)
