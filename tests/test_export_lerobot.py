@@ -347,3 +347,11 @@ def test_real_lerobot_loads_the_export(source, tmp_path, lossless):
     assert "6 episodes, 300 frames at 25 fps" in run.stdout
     if lossless:
         assert "mean abs error 0.000 levels, max 0" in run.stdout
+
+
+def test_an_av1_export_leaves_the_calling_threads_scheduling_as_it_was(source, tmp_path):
+    # SVT-AV1 run as root makes the thread that starts it SCHED_FIFO 99; every process started
+    # from it later inherited that (a Ray cluster's spinning agents then starved the machine).
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    export_lerobot(source, tmp_path / "out")
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before

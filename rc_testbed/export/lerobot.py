@@ -39,7 +39,7 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -198,14 +198,15 @@ class _VideoFiles:
         if self._container is None:
             self._open(*frames.shape[1:3])
         start = self._frames
-        for image in frames:
-            frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
-            if self._codec.pix_fmt != "rgb24":
-                # Area-averaged chroma: about 0.1 levels less error than swscale's bilinear default.
-                frame = frame.reformat(format=self._codec.pix_fmt, interpolation="AREA")
-            frame.pts = self._frames
-            self._mux(self._stream.encode(frame))
-            self._frames += 1
+        with _scheduling_kept():
+            for image in frames:
+                frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+                if self._codec.pix_fmt != "rgb24":
+                    # Area-averaged chroma: about 0.1 levels less error than swscale's bilinear default.
+                    frame = frame.reformat(format=self._codec.pix_fmt, interpolation="AREA")
+                frame.pts = self._frames
+                self._mux(self._stream.encode(frame))
+                self._frames += 1
         return {
             f"videos/{VIDEO_KEY}/chunk_index": self.chunk,
             f"videos/{VIDEO_KEY}/file_index": self.file,
@@ -234,8 +235,9 @@ class _VideoFiles:
 
     def close(self) -> None:
         if self._container is not None:
-            self._mux(self._stream.encode())  # flush the frames the encoder still holds
-            self._container.close()
+            with _scheduling_kept():
+                self._mux(self._stream.encode())  # flush the frames the encoder still holds
+                self._container.close()
             self._container = None
 
     def abandon(self) -> None:
@@ -244,6 +246,25 @@ class _VideoFiles:
             with contextlib.suppress(Exception):
                 self._container.close()
             self._container = None
+
+
+@contextlib.contextmanager
+def _scheduling_kept() -> Iterator[None]:
+    """Give the calling thread back the scheduling policy it had before the encoder ran.
+
+    SVT-AV1 run as root switches the thread that starts it to SCHED_FIFO at priority 99, and
+    every process started from that thread afterwards inherits it: a Ray cluster started later
+    in the same process once had two real-time agents spinning that starved both cores.
+    """
+    if not hasattr(os, "sched_getscheduler"):  # not Linux
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        yield
+    finally:
+        if os.sched_getscheduler(0) != policy or os.sched_getparam(0) != param:
+            os.sched_setscheduler(0, policy, param)
 
 
 def _next_file(chunk: int, file: int, chunks_size: int) -> tuple[int, int]:
