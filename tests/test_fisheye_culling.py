@@ -47,6 +47,14 @@ def _random_rotations(rng: np.random.Generator, n: int) -> np.ndarray:
     return q
 
 
+def _random_boxes(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """(centres, half sizes, axes, bounding radii) of `n` flat and long boxes at random orientations."""
+    centres = rng.uniform(-2, 2, (n, 3))
+    half_sizes = rng.uniform(0.005, 0.4, (n, 3)) * rng.uniform(0.1, 1.0, (n, 1)) ** np.array([0.0, 1.0, 2.0])
+    axes = _random_rotations(rng, n)
+    return centres, half_sizes, axes, np.linalg.norm(half_sizes, axis=1)
+
+
 def test_spheres_are_only_culled_when_wholly_outside():
     _, forward, up, extents = _faces()
     normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
@@ -70,10 +78,7 @@ def test_boxes_are_only_culled_when_wholly_outside_and_cull_more_than_their_sphe
     normals, offsets = culling.frustum_planes(forward, up, extents, NEAR, FAR)
     rng = np.random.default_rng(3)
     n = 400
-    centres = rng.uniform(-2, 2, (n, 3))
-    half_sizes = rng.uniform(0.005, 0.4, (n, 3)) * rng.uniform(0.1, 1.0, (n, 1)) ** np.array([0.0, 1.0, 2.0])
-    axes = _random_rotations(rng, n)
-    radii = np.linalg.norm(half_sizes, axis=1)
+    centres, half_sizes, axes, radii = _random_boxes(rng, n)
     visible = culling.bounds_visible(normals, offsets, centres, radii, axes, half_sizes)
     # Points through each box's volume and on its corners.
     local = rng.uniform(-1, 1, (n, 400, 3))
@@ -84,6 +89,24 @@ def test_boxes_are_only_culled_when_wholly_outside_and_cull_more_than_their_sphe
     spheres_only = culling.bounds_visible(normals, offsets, centres, radii, *_sphere_bounds(radii))
     assert not (visible & ~spheres_only).any(), "the box bound may only ever cull more than the sphere"
     assert (spheres_only & ~visible).sum() > 0.05 * spheres_only.sum(), "the boxes culled nothing the spheres kept"
+
+
+def test_planes_taken_to_the_world_cull_as_geoms_taken_to_the_mount():
+    # The renderer moves a mount's 30 frustum planes into the world instead of every geom into
+    # the mount's frame: the same answer for any mount pose.
+    normals, offsets = culling.frustum_planes(*_faces()[1:], NEAR, FAR)
+    centres, half_sizes, axes, radii = _random_boxes(np.random.default_rng(4), 500)
+    rng = np.random.default_rng(5)
+    culled = 0
+    for rot, pos in zip(_random_rotations(rng, 5), rng.uniform(-1, 1, (5, 3))):
+        in_mount = culling.bounds_visible(normals, offsets, (centres - pos) @ rot, radii, rot.T @ axes, half_sizes)
+        world_normals = normals @ rot.T
+        in_world = culling.bounds_visible(
+            world_normals, offsets - world_normals @ pos, centres, radii, axes, half_sizes
+        )
+        np.testing.assert_array_equal(in_world, in_mount)
+        culled += int((~in_world).sum())
+    assert culled > 0
 
 
 def test_sphere_cases_by_hand():
@@ -103,19 +126,6 @@ def test_sphere_cases_by_hand():
     assert not visible(behind, 0.1).any()
     # Straddling the camera: a big sphere around the eye is in every face.
     assert visible(behind, 2.5).all()
-
-
-def test_floor_is_culled_only_where_it_cannot_appear():
-    faces, forward, up, extents = _faces()
-    corners = culling.frustum_corners(forward, up, extents, NEAR, FAR)
-    names = [f.name for f in faces]
-    # Camera frame: +y up; a floor 0.2 m below the camera, facing up.
-    seen = culling.planes_visible(corners, np.array([[0.0, -0.2, 0.0]]), np.array([[0.0, 1.0, 0.0]]))[:, 0]
-    assert not seen[names.index("up")]
-    assert seen[names.index("down")] and seen[names.index("front")]
-    # A plane beyond the far distance is in no face.
-    far_plane = culling.planes_visible(corners, np.array([[0.0, -2 * FAR, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
-    assert not far_plane.any()
 
 
 def _cluttered_scene() -> mujoco.MjModel:
@@ -165,7 +175,7 @@ def test_culling_never_changes_the_image():
             mujoco.mj_forward(model, data)
             a, b = culled.render(data), full.render(data)
             np.testing.assert_array_equal(a, b)
-            _, face_types = culled._face_geom_types(
+            _, _, face_types = culled._face_geom_types(
                 data.cam_xmat[culled._cam_ids].reshape(-1, 3, 3), data.cam_xpos[culled._cam_ids], 0.04, 200.0
             )
             hidden_total += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
@@ -233,6 +243,40 @@ def test_a_randomised_overtake_renders_the_same_with_and_without_culling():
             if env.step([np.array([rng.uniform(-0.3, 0.3), rng.uniform(0.4, 0.9)]) for _ in mounts]).last():
                 break
     env.close()
+
+
+@pytest.mark.render
+def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
+    # A plane between the geoms (planes are never culled) makes the culled rows two runs, which
+    # the renderer indexes with an array instead of a slice.
+    xml = """
+    <mujoco>
+      <worldbody>
+        <light pos="0 0 3"/>
+        <body name="rig"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><camera name="eye"/></body>
+        <geom type="box" size="0.2 0.2 0.2" pos="0 0 -1" rgba="1 0 0 1"/>
+        <geom type="plane" size="4 4 0.1" pos="0 -0.8 0" zaxis="0 1 0" rgba="0.3 0.5 0.3 1"/>
+        <geom type="sphere" size="0.2" pos="0 0 1.5" rgba="0 0 1 1"/>
+        <geom type="capsule" size="0.1 0.3" pos="1.2 0 -0.4" rgba="0 1 0 1"/>
+        <geom type="ellipsoid" size="0.1 0.2 0.3" pos="-1.1 0.4 0.2" rgba="1 1 0 1"/>
+      </worldbody>
+    </mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(5)
+    with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
+        hidden = 0
+        for _ in range(4):
+            quat = rng.normal(size=4)
+            data.qpos[3:7] = quat / np.linalg.norm(quat)
+            mujoco.mj_forward(model, data)
+            np.testing.assert_array_equal(culled.render(data), full.render(data))
+            rows, _, face_types = culled._face_geom_types(
+                data.cam_xmat[:1].reshape(-1, 3, 3), data.cam_xpos[:1], *culled._near_far()
+            )
+            hidden += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
+        assert isinstance(rows, np.ndarray) and rows.tolist() == [0, 2, 3, 4], rows
+        assert hidden > 0
 
 
 @pytest.mark.render

@@ -3,15 +3,18 @@
 mjr_render draws every geom of the scene in every pass; on llvmpipe each drawn
 geom costs vertex work and, if it is near the camera, a lot of fill, so five
 cube faces pay five times for geoms that most faces never show (the car's own
-body under the camera, the other car, the floor seen from the up face).
+body under the camera, the other car). Planes are not culled: one outside a face
+is clipped before it costs any fill (culling the floor in the up face saved
+about as much as the test cost).
 These tests only ever say "invisible" when a geom's bounding volumes lie wholly
 outside a face's frustum, so skipping those geoms leaves the image unchanged.
 They ignore shadows and reflections, which can bring off-screen geoms on screen:
 callers must not cull when either is on.
 
-Everything is in the mount camera's frame (origin at the camera, +x right, +y up,
-looking along -z), where the faces never move: the frusta are computed once and
-each frame only the geoms are brought into that frame. A face is given, as in
+The frusta are built in the mount camera's frame (origin at the camera, +x right,
++y up, looking along -z), where the faces never move, once; each frame the renderer
+brings those 30 planes into the world frame rather than every geom into the mount's
+(the tests hold in any frame, as long as planes and geoms share it). A face is given, as in
 cube.Face, by its forward and up unit vectors, its extent in tan units (a0, a1
 along right = forward x up; b0, b1 along up) and the near and far distances.
 """
@@ -74,29 +77,4 @@ def bounds_visible(
     box_extent = (np.abs(np.matmul(planes, axes)) @ np.asarray(half_sizes, float)[:, :, None])[..., 0]  # (G, F*6)
     extent = np.minimum(box_extent.T, np.asarray(radii, float))
     visible: np.ndarray = ~(dist > extent).reshape(f, k, -1).any(axis=1)
-    return visible
-
-
-def frustum_corners(forward: np.ndarray, up: np.ndarray, extents: np.ndarray, near: float, far: float) -> np.ndarray:
-    """(F, 8, 3) corners of each face's frustum (near four, then far four)."""
-    forward, up = np.asarray(forward, float), np.asarray(up, float)
-    right = np.cross(forward, up)
-    extents = np.asarray(extents, float)
-    a = extents[:, [0, 1, 1, 0]]  # (F, 4) corner tan coordinates, going round
-    b = extents[:, [2, 2, 3, 3]]
-    rays = forward[:, None, :] + a[..., None] * right[:, None, :] + b[..., None] * up[:, None, :]  # (F, 4, 3)
-    return np.concatenate([near * rays, far * rays], axis=1)
-
-
-def planes_visible(corners: np.ndarray, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """(F, P) bool: may the plane through points[p] with normal normals[p] appear in face f?
-
-    Planes are treated as infinite (a finite MuJoCo plane lies inside its infinite
-    one, so this is conservative): visible unless all eight frustum corners lie
-    strictly on one side.
-    """
-    points, normals = np.asarray(points, float), np.asarray(normals, float)
-    f = corners.shape[0]
-    side = (corners.reshape(f * 8, 3) @ normals.T - np.sum(points * normals, axis=1)).reshape(f, 8, -1)
-    visible: np.ndarray = ~((side > 0).all(axis=1) | (side < 0).all(axis=1))
     return visible

@@ -29,6 +29,8 @@ _FIELDS = {
     "modelrbound": (np.float32, 248),
 }
 _ITEMSIZE = 256
+GEOM_ITEMSIZE = _ITEMSIZE
+GEOM_FIELD_OFFSETS = {name: offset for name, (_, offset) in _FIELDS.items()}  # bytes into a geom
 GEOM_DTYPE = np.dtype(
     {
         "names": list(_FIELDS),

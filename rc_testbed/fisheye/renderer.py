@@ -24,7 +24,7 @@ import numpy as np
 
 from rc_testbed import gl
 from rc_testbed.fisheye import cube, culling, sky
-from rc_testbed.fisheye.geom_table import geom_table
+from rc_testbed.fisheye.geom_table import GEOM_FIELD_OFFSETS, GEOM_ITEMSIZE, geom_table
 from rc_testbed.fisheye.lens import FisheyeLens
 
 # Plain ints: numpy compares against pybind11 enums ~100x slower.
@@ -45,6 +45,13 @@ _BOXED = tuple(
 )
 _OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 _SKYBOX_FLAG = mujoco.mjtRndFlag.mjRND_SKYBOX
+# In a geom's 64 float32 words (geom_table): pos, then mat.
+_POS_MAT = slice(GEOM_FIELD_OFFSETS["pos"] // 4, GEOM_FIELD_OFFSETS["mat"] // 4 + 9)
+# The bytes of a geom that say which model geom it is and how big.
+_LAYOUT_KEY_FIELDS = (("type", 4), ("objtype", 4), ("objid", 4), ("size", 12), ("modelrbound", 4))
+_LAYOUT_KEY_BYTES = np.concatenate(
+    [np.arange(GEOM_FIELD_OFFSETS[name], GEOM_FIELD_OFFSETS[name] + n) for name, n in _LAYOUT_KEY_FIELDS]
+)
 SKY_MODES = ("auto", "mujoco")
 
 
@@ -127,14 +134,23 @@ class FisheyeRenderer:
         self._atlas_rect = mujoco.MjrRect(0, 0, self._atlas_w, self._atlas_h)
         # Face orientations per viewport, in the mount frame: (V, 2, 3) [forward, up].
         self._face_axes = np.array([[vp.face.forward, vp.face.up] for vp in self._viewports])
+        self._face_axes_columns = np.ascontiguousarray(self._face_axes.transpose(0, 2, 1))  # (V, 3, 2)
         self._face_mounts = np.array([vp.mount for vp in self._viewports])
+        self._face_extents = [(vp.face.a0, vp.face.a1, vp.face.b0, vp.face.b1) for vp in self._viewports]
+        self._eye_vectors: list[tuple[np.ndarray, ...]] | None = None  # views of the scene's GL cameras
         self.cull = bool(cull)
         self._frusta_key: tuple[float, float] | None = None
         self._cull_key: tuple[object, ...] | None = None
-        self._cull_cache: tuple[np.ndarray, ...] = (np.empty(0, int),) * 2 + (np.empty(0), np.empty((0, 3)))
+        self._cull_cache: tuple[Any, ...] = ()
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
+        if self._geom_table is not None:
+            # The same buffer as bytes and as float32 words, one row per geom: one read gathers
+            # several fields of the culled geoms, one copy keys which geoms the scene holds.
+            self._geom_bytes = self._geom_table.view(np.uint8).reshape(-1, GEOM_ITEMSIZE)
+            self._geom_floats = self._geom_table.view(np.float32).reshape(-1, GEOM_ITEMSIZE // 4)
+            self._geom_types = self._geom_table["type"]
         gl.apply_scene_quality(self._scene, self.quality)
         self._option = mujoco.MjvOption()
         self._camera = mujoco.MjvCamera()
@@ -209,18 +225,17 @@ class FisheyeRenderer:
         scene = self._scene
         near, far = self._near_far()
         # World-frame forward/up of every face: mount rotation times face axes.
-        forward = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 0])  # (V, 3)
-        up = np.einsum("vij,vj->vi", rot[self._face_mounts], self._face_axes[:, 1])
+        axes = np.matmul(rot[self._face_mounts], self._face_axes_columns)  # (V, 3, 2): one call, not two einsums
+        forward, up = axes[:, :, 0], axes[:, :, 1]
         culled = self._face_geom_types(rot, pos, near, far)
-        own_types, face_types = culled if culled is not None else (None, None)
         sky_flag = scene.flags[_SKYBOX_FLAG]
         scene.flags[_SKYBOX_FLAG] = sky_flag and sky_in_faces
         try:
-            self._render_faces(scene, pos, forward, up, near, far, face_types)
+            self._render_faces(scene, pos, forward, up, near, far, culled)
         finally:
             scene.flags[_SKYBOX_FLAG] = sky_flag
-            if own_types is not None:
-                self._set_geom_types(own_types)  # leave the scene as mjv_updateScene made it
+            if culled is not None:
+                self._set_geom_types(culled[0], culled[1])  # leave the scene as mjv_updateScene made it
         if sky_in_faces:
             mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
         else:
@@ -286,47 +301,38 @@ class FisheyeRenderer:
         up: np.ndarray,
         near: float,
         far: float,
-        face_types: np.ndarray | None,
+        culled: tuple[np.ndarray | slice, np.ndarray, np.ndarray] | None,
     ) -> None:
         """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
-        gl_cams = (scene.camera[0], scene.camera[1])
-        for v, (vp, rect) in enumerate(zip(self._viewports, self._rects)):
-            f = vp.face
-            for c in gl_cams:
-                # Both eyes get the same camera: mjr_render averages them in mono.
-                c.pos[:] = pos[vp.mount]
-                c.forward[:] = forward[v]
-                c.up[:] = up[v]
-                c.frustum_near = near
-                c.frustum_far = far
-                c.frustum_bottom = f.b0 * near
-                c.frustum_top = f.b1 * near
-                c.frustum_center = 0.5 * (f.a0 + f.a1) * near
-                c.frustum_width = 0.5 * (f.a1 - f.a0) * near
-                c.orthographic = 0
-            if face_types is not None:
-                self._set_geom_types(face_types[v])
+        # Both eyes get the same camera: mjr_render averages them in mono.
+        eyes = (scene.camera[0], scene.camera[1])
+        for eye in eyes:
+            eye.frustum_near, eye.frustum_far, eye.orthographic = near, far, 0
+        # Views of the eyes' vectors, made once (each attribute read builds a new one).
+        if self._eye_vectors is None:
+            self._eye_vectors = [(eye.pos, eye.forward, eye.up) for eye in eyes]
+        for v, (vp, rect, (a0, a1, b0, b1)) in enumerate(zip(self._viewports, self._rects, self._face_extents)):
+            for eye, (eye_pos, eye_forward, eye_up) in zip(eyes, self._eye_vectors):
+                eye_pos[:] = pos[vp.mount]
+                eye_forward[:] = forward[v]
+                eye_up[:] = up[v]
+                eye.frustum_bottom = b0 * near
+                eye.frustum_top = b1 * near
+                eye.frustum_center = 0.5 * (a0 + a1) * near
+                eye.frustum_width = 0.5 * (a1 - a0) * near
+            if culled is not None:
+                self._set_geom_types(culled[0], culled[2][v])
             mujoco.mjr_render(rect, scene, self._mjr_context)
-
-    def _face_frusta(self, near: float, far: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Frustum planes and corners of one mount's faces, in the mount frame (cached)."""
-        if self._frusta_key != (near, far):
-            faces = [vp.face for vp in self._viewports if vp.mount == 0]
-            forward = np.array([f.forward for f in faces], float)
-            up = np.array([f.up for f in faces], float)
-            extents = np.array([[f.a0, f.a1, f.b0, f.b1] for f in faces], float)
-            normals, offsets = culling.frustum_planes(forward, up, extents, near, far)
-            corners = culling.frustum_corners(forward, up, extents, near, far)
-            self._frusta = (normals, offsets, corners)
-            self._frusta_key = (near, far)
-        return self._frusta
 
     def _face_geom_types(
         self, rot: np.ndarray, pos: np.ndarray, near: float, far: float
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """(the scene's geom types (ngeom,), the types to draw each viewport with (V, ngeom)).
+    ) -> tuple[np.ndarray | slice, np.ndarray, np.ndarray] | None:
+        """(rows of the scene's culled geoms (G; see `_cull_layout`), their own types (G,), the types to draw them with
+        in each viewport (V, G)): mjGEOM_NONE where a face cannot show a geom, else its own type.
+        None when not culling. Every other geom of the scene is drawn in every face.
 
-        mjGEOM_NONE where a face cannot show a geom, else the geom's own type; None when not culling.
+        Each face's frustum planes are brought into the world frame (30 planes a mount) rather
+        than every geom into the mount's frame: the same test in fewer numpy calls.
         """
         scene = self._scene
         flags = scene.flags
@@ -338,66 +344,71 @@ class FisheyeRenderer:
             or scene.enabletransform
         ):
             return None
-        t = self._geom_table[: scene.ngeom]
-        types = t["type"]
-        plane_idx, bounded_idx, radii, half_sizes = self._cull_layout(t, far)
-        centres = t["pos"][bounded_idx].astype(float)
-        geom_axes = t["mat"][bounded_idx].reshape(-1, 3, 3).astype(float)  # row-major: columns are the geom's axes
-        plane_points = t["pos"][plane_idx].astype(float)
-        plane_normals = t["mat"][plane_idx][:, [2, 5, 8]].astype(float)  # row-major 3x3: the z column
-        normals, offsets, corners = self._face_frusta(near, far)
-        n_faces = normals.shape[0]
-        seen = np.ones((len(self._viewports), len(types)), bool)
+        rows, own_types, radii, half_sizes = self._cull_layout(scene.ngeom, far)
+        if not len(own_types):
+            return None  # nothing the faces could skip
+        # pos (3) and mat (9, row-major: its columns are the geom's axes) of every culled geom, one read.
+        placed = self._geom_floats[rows, _POS_MAT].astype(float)
+        centres, geom_axes = placed[:, :3], placed[:, 3:].reshape(-1, 3, 3)
+        normals, offsets = self._face_planes(near, far)
+        n_faces = len(self._viewports) // len(self._cam_ids)
+        face_types = np.empty((len(self._viewports), len(own_types)), np.int32)
         for m in range(len(self._cam_ids)):
-            rows = slice(m * n_faces, (m + 1) * n_faces)  # viewports are laid out mount by mount
-            # World -> mount frame: rot's columns are the mount's axes.
-            if len(bounded_idx):
-                seen[rows, bounded_idx] = culling.bounds_visible(
-                    normals, offsets, (centres - pos[m]) @ rot[m], radii, np.matmul(rot[m].T, geom_axes), half_sizes
-                )
-            if len(plane_idx):
-                seen[rows, plane_idx] = culling.planes_visible(
-                    corners, (plane_points - pos[m]) @ rot[m], plane_normals @ rot[m]
-                )
-        return types.copy(), np.where(seen, types, _NO_GEOM).astype(np.int32)
+            # A mount-frame plane n.q + o is (R n).x + o - (R n).p in the world (R's columns are
+            # the mount's axes), so the geoms stay where the scene has them.
+            world_normals = normals @ rot[m].T
+            visible = culling.bounds_visible(
+                world_normals, offsets - world_normals @ pos[m], centres, radii, geom_axes, half_sizes
+            )
+            face_types[m * n_faces : (m + 1) * n_faces] = np.where(visible, own_types, _NO_GEOM)  # mount by mount
+        return rows, own_types, face_types
 
-    def _cull_layout(self, table: np.ndarray, far: float) -> tuple[np.ndarray, ...]:
-        """(plane indices, bounded-geom indices, their padded radii, their padded box half sizes (G, 3)).
+    def _face_planes(self, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
+        """Frustum planes of one mount's faces in the mount frame, (F, 6, 3) normals and (F, 6) offsets (cached)."""
+        if self._frusta_key != (near, far):
+            faces = [vp.face for vp in self._viewports if vp.mount == 0]
+            forward = np.array([f.forward for f in faces], float)
+            up = np.array([f.up for f in faces], float)
+            extents = np.array([[f.a0, f.a1, f.b0, f.b1] for f in faces], float)
+            self._frusta = culling.frustum_planes(forward, up, extents, near, far)
+            self._frusta_key = (near, far)
+        return self._frusta
 
-        Only the model's own geoms are culled (bounded by modelrbound about pos and, for
-        the primitive shapes, by the box their size describes; or a plane); decorations,
-        sites and the rest are always drawn. Which geoms those are changes only when the
-        scene's list does, so the answer is kept until then.
+    def _cull_layout(self, ngeom: int, far: float) -> tuple[np.ndarray, ...]:
+        """(the culled geoms' rows (an index array, or a slice when they are one run), their types,
+        their padded radii, their padded box half sizes (G, 3)).
+
+        Only the model's own bounded geoms are culled: by modelrbound about pos and, for the
+        primitive shapes, by the box their size describes. Planes are drawn in every face (one
+        outside a face's frustum is clipped before it costs any fill: culling the floor in the up
+        face saved about what its test cost), and so are decorations, sites and the rest. Which geoms those are changes only
+        when the scene's list does (their type, object and size bytes), so the answer is kept.
         """
-        key = (
-            table["objtype"].tobytes(),
-            table["objid"].tobytes(),
-            table["type"].tobytes(),
-            table["modelrbound"].tobytes(),
-            table["size"].tobytes(),
-            far,
-        )
+        key = (self._geom_bytes[:ngeom, _LAYOUT_KEY_BYTES].tobytes(), far)
         if self._cull_key != key:
+            assert self._geom_table is not None  # culling needs the table
+            table = self._geom_table[:ngeom]
             types, objtypes, objids, rbounds = table["type"], table["objtype"], table["objid"], table["modelrbound"]
-            model_geom = (objtypes == _OBJ_GEOM) & (objids >= 0)
-            plane_idx = np.flatnonzero(model_geom & (types == _PLANE))
-            bounded_idx = np.flatnonzero(model_geom & (types != _PLANE) & (rbounds > 0))
-            radii = rbounds[bounded_idx].astype(float)
-            bounded_types = types[bounded_idx]
-            half_sizes = table["size"][bounded_idx].astype(float)
-            half_sizes[bounded_types == _CAPSULE, 2] += half_sizes[bounded_types == _CAPSULE, 0]  # the end caps
-            unboxed = ~np.isin(bounded_types, _BOXED)
+            rows = np.flatnonzero((objtypes == _OBJ_GEOM) & (objids >= 0) & (types != _PLANE) & (rbounds > 0))
+            radii = rbounds[rows].astype(float)
+            culled_types = types[rows].astype(np.int32)
+            half_sizes = table["size"][rows].astype(float)
+            half_sizes[culled_types == _CAPSULE, 2] += half_sizes[culled_types == _CAPSULE, 0]  # the end caps
+            unboxed = ~np.isin(culled_types, _BOXED)
             half_sizes[unboxed] = radii[unboxed, None]  # a cube around the sphere: the sphere decides
             # The scene stores float32: pad the bounds by far more than its rounding.
             pad = (1.0 + 1e-4, 1e-6 * far)
-            self._cull_cache = (plane_idx, bounded_idx, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
+            # The model's geoms usually come first and in one run: a slice reads and writes them faster.
+            contiguous = len(rows) > 0 and rows[-1] - rows[0] == len(rows) - 1
+            index = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
+            self._cull_cache = (index, culled_types, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
             self._cull_key = key
         return self._cull_cache
 
-    def _set_geom_types(self, types: np.ndarray) -> None:
-        """Write `types` (ngeom,) into the scene's geoms (mjr_render draws nothing for mjGEOM_NONE)."""
+    def _set_geom_types(self, rows: np.ndarray | slice, types: np.ndarray) -> None:
+        """Write `types` into the scene's geoms `rows` (mjr_render draws nothing for mjGEOM_NONE)."""
         assert self._geom_table is not None  # only culling writes types, and it needs the table
-        self._geom_table["type"][: len(types)] = types
+        self._geom_types[rows] = types
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Fisheye images of all mounts for `data`: uint8 (len(mounts), size, size, 3), row 0 at the top."""

@@ -67,12 +67,13 @@ def tables_agree(tables: list[tuple[np.ndarray, np.ndarray]], levels: float = AG
 
 
 def lookup_table(table: np.ndarray) -> np.ndarray:
-    """The fitted (n_bins, 3) table as (3, 256, 1) uint8: per channel, cv2.LUT's table over `z_index(z)`."""
+    """The fitted (n_bins, 3) table as (256, 1, 3) uint8 over `z_index(z)`: a user colour map for
+    cv2.applyColorMap, which looks up all three channels in one pass."""
     n_bins = table.shape[0]
     z = np.arange(256) / 127.5 - 1.0
     position = (z + 1.0) * 0.5 * n_bins - 0.5  # in bin-centre units
-    fine = np.stack([np.interp(position, np.arange(n_bins), table[:, c]) for c in range(3)])
-    return np.ascontiguousarray(np.clip(np.rint(fine), 0, 255).astype(np.uint8)[:, :, None])
+    fine = np.stack([np.interp(position, np.arange(n_bins), table[:, c]) for c in range(3)], axis=-1)
+    return np.ascontiguousarray(np.clip(np.rint(fine), 0, 255).astype(np.uint8)[:, None, :])
 
 
 def z_index(z: np.ndarray) -> np.ndarray:
@@ -85,10 +86,10 @@ def z_index(z: np.ndarray) -> np.ndarray:
 
 
 def sky_image(lut: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Sky colour (H, W, 3) uint8 of rays whose world z is `z` (H, W)."""
-    index = z_index(z)
-    # Three one-channel lookups and a merge: about half the time of one 3-channel cv2.LUT.
-    return cv2.merge([cv2.LUT(index, channel) for channel in lut])
+    """Sky colour (H, W, 3) uint8 of rays whose world z is `z` (H, W), through `lookup_table`'s map."""
+    # One colour-map lookup: about half the time of three one-channel cv2.LUTs and a merge,
+    # which were about half that of one three-channel cv2.LUT; the same bytes.
+    return cv2.applyColorMap(z_index(z), lut)
 
 
 def level_mount(yaw_rad: float, pitch_rad: float) -> np.ndarray:
