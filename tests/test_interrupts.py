@@ -169,3 +169,48 @@ def test_training_stops_at_the_next_batch_after_a_swallowed_ctrl_c_and_keeps_its
     per_epoch = len(steps) - 1
     assert per_epoch > 0 and steps == list(range(per_epoch + 1)), "no batch after the one the Ctrl-C arrived in"
     assert load_checkpoint(tmp_path / "run" / "checkpoint.pt")["epoch"] == 1, "the finished epoch is kept"
+
+
+def _bench_areas(monkeypatch, first_area_run, second_area_run):
+    """`rc-testbed bench --only export fisheye` with both areas' `run` replaced."""
+    from rc_testbed.bench import export, fisheye
+
+    monkeypatch.setattr(export, "run", first_area_run)
+    monkeypatch.setattr(fisheye, "run", second_area_run)
+    return ["bench", "--only", "export", "fisheye"]
+
+
+def test_a_ctrl_c_in_a_bench_area_prints_the_finished_areas_figures(python_ctrl_c, monkeypatch, capsys):
+    from rc_testbed.bench import Figure
+    from rc_testbed.cli import main
+
+    def interrupted(quick=False):
+        raise KeyboardInterrupt
+
+    args = _bench_areas(
+        monkeypatch, lambda quick=False: [Figure("export.made_up_rate", 12.5, "episodes/s")], interrupted
+    )
+    assert main(args) == 130
+    out = capsys.readouterr()
+    assert "export.made_up_rate" in out.out, out
+    assert "interrupted" in out.err
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped interrupt, on purpose
+def test_a_swallowed_ctrl_c_stops_the_bench_after_the_area_it_arrived_in(python_ctrl_c, monkeypatch, capsys):
+    from rc_testbed.bench import Figure
+    from rc_testbed.cli import main
+
+    ran = []
+
+    def first(quick=False):
+        _SignalsWhileCollected()  # a renderer freed mid-area can take the Ctrl-C this way
+        return [Figure("export.made_up_rate", 12.5, "episodes/s")]
+
+    def second(quick=False):
+        ran.append("fisheye")
+        return []
+
+    assert main([*_bench_areas(monkeypatch, first, second), "--json"]) == 130
+    assert ran == [], "the bench went on to the next area after the Ctrl-C"
+    assert '"export.made_up_rate"' in capsys.readouterr().out

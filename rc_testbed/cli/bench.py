@@ -30,9 +30,22 @@ def _main(args) -> int:
     def log(name: str) -> None:
         print(f"[bench] {name} ...", file=sys.stderr)
 
-    figures = bench.run(only=args.only, quick=args.quick, progress=log)
-    if args.json:
+    figures: list = []
+    try:
+        bench.run(only=args.only, quick=args.quick, progress=log, finished=figures)
+    except KeyboardInterrupt:
+        if figures:  # finished work: the areas that ran to their end
+            print("[bench] interrupted; the figures of the areas that finished:", file=sys.stderr)
+            _print(figures, args.json)
+        raise
+    _print(figures, args.json)
+    return 0
+
+
+def _print(figures: list, as_json: bool) -> None:
+    from rc_testbed import bench
+
+    if as_json:
         print(json.dumps({"figures": [f.as_dict() for f in figures]}, indent=2))
     else:
         print(bench.format_table(figures))
-    return 0
