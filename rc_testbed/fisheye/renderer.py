@@ -374,15 +374,16 @@ class FisheyeRenderer:
             self._frusta_key = (near, far)
         return self._frusta
 
-    def _cull_layout(self, ngeom: int, far: float) -> tuple[np.ndarray, ...]:
+    def _cull_layout(self, ngeom: int, far: float) -> tuple[Any, ...]:
         """(the culled geoms' rows (an index array, or a slice when they are one run), their types,
         their padded radii, their padded box half sizes (G, 3)).
 
         Only the model's own bounded geoms are culled: by modelrbound about pos and, for the
         primitive shapes, by the box their size describes. Planes are drawn in every face (one
-        outside a face's frustum is clipped before it costs any fill: culling the floor in the up
-        face saved about what its test cost), and so are decorations, sites and the rest. Which geoms those are changes only
-        when the scene's list does (their type, object and size bytes), so the answer is kept.
+        outside a face's frustum is clipped before it costs any fill: culling the floor in the
+        up face saved about what its test cost), and so are decorations, sites and the rest.
+        Which geoms those are changes only when the scene's list does (their type, object and
+        size bytes), so the answer is kept.
         """
         key = (self._geom_bytes[:ngeom, _LAYOUT_KEY_BYTES].tobytes(), far)
         if self._cull_key != key:
