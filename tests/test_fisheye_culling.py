@@ -247,8 +247,8 @@ def test_a_randomised_overtake_renders_the_same_with_and_without_culling():
 
 @pytest.mark.render
 def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
-    # A plane between the geoms (planes are never culled) makes the culled rows two runs, which
-    # the renderer indexes with an array instead of a slice.
+    # A plane between the geoms (planes are never culled): the culled rows skip it, and the faces'
+    # types must still land on the right geoms.
     xml = """
     <mujoco>
       <worldbody>

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 
 from rc_testbed import interrupts
@@ -31,26 +32,21 @@ def areas() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
 
 
-def run(only: list[str] | None = None, quick: bool = False, progress=None, finished=None) -> list[Figure]:
-    """Run the benchmark modules (all, or those named in `only`) and return their figures.
-
-    `finished`, if given, is a list that collects the figures area by area as each ends, so a
-    caller still holds the finished areas' figures when a Ctrl-C stops the run; a Ctrl-C that a
-    destructor swallowed stops it after the area it arrived in.
-    """
+def run_areas(only: list[str] | None = None, quick: bool = False, progress=None) -> Iterator[list[Figure]]:
+    """Run the benchmark modules (all, or those named in `only`), yielding each one's figures as it
+    ends: a caller interrupted later still holds the finished areas'. A Ctrl-C that a destructor
+    swallowed stops the run after the area it arrived in."""
     known = areas()
     selected = known if not only else only
     unknown = [name for name in selected if name not in known]
     if unknown:
         raise ValueError(f"unknown benchmark area(s) {unknown}; choose from {known}")
-    figures: list[Figure] = [] if finished is None else finished
     for name in selected:
         if progress:
             progress(name)
         module = importlib.import_module(f"{__name__}.{name}")
-        figures.extend(module.run(quick=quick))
+        yield module.run(quick=quick)
         interrupts.raise_if_requested()
-    return figures
 
 
 def format_table(figures: list[Figure]) -> str:

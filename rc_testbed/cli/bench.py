@@ -30,9 +30,10 @@ def _main(args) -> int:
     def log(name: str) -> None:
         print(f"[bench] {name} ...", file=sys.stderr)
 
-    figures: list = []
+    figures: list[bench.Figure] = []
     try:
-        bench.run(only=args.only, quick=args.quick, progress=log, finished=figures)
+        for area_figures in bench.run_areas(only=args.only, quick=args.quick, progress=log):
+            figures += area_figures
     except KeyboardInterrupt:
         if figures:  # finished work: the areas that ran to their end
             print("[bench] interrupted; the figures of the areas that finished:", file=sys.stderr)

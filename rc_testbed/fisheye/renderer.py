@@ -132,16 +132,14 @@ class FisheyeRenderer:
         self._atlas_rays_t = np.ascontiguousarray(rays.T)  # (3, pixels): float32 matmul in row order is fastest
         self._rects = [mujoco.MjrRect(vp.x, vp.y, vp.face.width_px, vp.face.height_px) for vp in self._viewports]
         self._atlas_rect = mujoco.MjrRect(0, 0, self._atlas_w, self._atlas_h)
-        # Face orientations per viewport, in the mount frame: (V, 2, 3) [forward, up].
-        self._face_axes = np.array([[vp.face.forward, vp.face.up] for vp in self._viewports])
-        self._face_axes_columns = np.ascontiguousarray(self._face_axes.transpose(0, 2, 1))  # (V, 3, 2)
+        # Face orientations per viewport, in the mount frame: (V, 3, 2), columns [forward, up].
+        self._face_axes_columns = np.array([np.column_stack([vp.face.forward, vp.face.up]) for vp in self._viewports])
         self._face_mounts = np.array([vp.mount for vp in self._viewports])
         self._face_extents = [(vp.face.a0, vp.face.a1, vp.face.b0, vp.face.b1) for vp in self._viewports]
-        self._eye_vectors: list[tuple[np.ndarray, ...]] | None = None  # views of the scene's GL cameras
         self.cull = bool(cull)
         self._frusta_key: tuple[float, float] | None = None
         self._cull_key: tuple[object, ...] | None = None
-        self._cull_cache: tuple[Any, ...] = ()
+        self._cull_cache: tuple[np.ndarray, ...] = ()
 
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
@@ -151,6 +149,10 @@ class FisheyeRenderer:
             self._geom_bytes = self._geom_table.view(np.uint8).reshape(-1, GEOM_ITEMSIZE)
             self._geom_floats = self._geom_table.view(np.float32).reshape(-1, GEOM_ITEMSIZE // 4)
             self._geom_types = self._geom_table["type"]
+        # The scene's two GL cameras (eyes) and views of their vectors, made once: each attribute
+        # read builds a new wrapper, and the face loop writes them five times a frame.
+        self._eyes = (self._scene.camera[0], self._scene.camera[1])
+        self._eye_vectors = [(eye.pos, eye.forward, eye.up) for eye in self._eyes]
         gl.apply_scene_quality(self._scene, self.quality)
         self._option = mujoco.MjvOption()
         self._camera = mujoco.MjvCamera()
@@ -301,18 +303,14 @@ class FisheyeRenderer:
         up: np.ndarray,
         near: float,
         far: float,
-        culled: tuple[np.ndarray | slice, np.ndarray, np.ndarray] | None,
+        culled: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> None:
         """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
         # Both eyes get the same camera: mjr_render averages them in mono.
-        eyes = (scene.camera[0], scene.camera[1])
-        for eye in eyes:
+        for eye in self._eyes:
             eye.frustum_near, eye.frustum_far, eye.orthographic = near, far, 0
-        # Views of the eyes' vectors, made once (each attribute read builds a new one).
-        if self._eye_vectors is None:
-            self._eye_vectors = [(eye.pos, eye.forward, eye.up) for eye in eyes]
         for v, (vp, rect, (a0, a1, b0, b1)) in enumerate(zip(self._viewports, self._rects, self._face_extents)):
-            for eye, (eye_pos, eye_forward, eye_up) in zip(eyes, self._eye_vectors):
+            for eye, (eye_pos, eye_forward, eye_up) in zip(self._eyes, self._eye_vectors):
                 eye_pos[:] = pos[vp.mount]
                 eye_forward[:] = forward[v]
                 eye_up[:] = up[v]
@@ -326,9 +324,9 @@ class FisheyeRenderer:
 
     def _face_geom_types(
         self, rot: np.ndarray, pos: np.ndarray, near: float, far: float
-    ) -> tuple[np.ndarray | slice, np.ndarray, np.ndarray] | None:
-        """(rows of the scene's culled geoms (G; see `_cull_layout`), their own types (G,), the types to draw them with
-        in each viewport (V, G)): mjGEOM_NONE where a face cannot show a geom, else its own type.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(the scene rows of the culled geoms (G,), their own types (G,), the types to draw them
+        with in each viewport (V, G)): mjGEOM_NONE where a face cannot show a geom, else its own type.
         None when not culling. Every other geom of the scene is drawn in every face.
 
         Each face's frustum planes are brought into the world frame (30 planes a mount) rather
@@ -374,9 +372,9 @@ class FisheyeRenderer:
             self._frusta_key = (near, far)
         return self._frusta
 
-    def _cull_layout(self, ngeom: int, far: float) -> tuple[Any, ...]:
-        """(the culled geoms' rows (an index array, or a slice when they are one run), their types,
-        their padded radii, their padded box half sizes (G, 3)).
+    def _cull_layout(self, ngeom: int, far: float) -> tuple[np.ndarray, ...]:
+        """(the scene rows of the culled geoms, their types, their padded radii, their padded box
+        half sizes (G, 3)).
 
         Only the model's own bounded geoms are culled: by modelrbound about pos and, for the
         primitive shapes, by the box their size describes. Planes are drawn in every face (one
@@ -399,14 +397,11 @@ class FisheyeRenderer:
             half_sizes[unboxed] = radii[unboxed, None]  # a cube around the sphere: the sphere decides
             # The scene stores float32: pad the bounds by far more than its rounding.
             pad = (1.0 + 1e-4, 1e-6 * far)
-            # The model's geoms usually come first and in one run: a slice reads and writes them faster.
-            contiguous = len(rows) > 0 and rows[-1] - rows[0] == len(rows) - 1
-            index = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
-            self._cull_cache = (index, culled_types, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
+            self._cull_cache = (rows, culled_types, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
             self._cull_key = key
         return self._cull_cache
 
-    def _set_geom_types(self, rows: np.ndarray | slice, types: np.ndarray) -> None:
+    def _set_geom_types(self, rows: np.ndarray, types: np.ndarray) -> None:
         """Write `types` into the scene's geoms `rows` (mjr_render draws nothing for mjGEOM_NONE)."""
         assert self._geom_table is not None  # only culling writes types, and it needs the table
         self._geom_types[rows] = types
