@@ -16,11 +16,13 @@ GPUs. What each costs is measured by `rc-testbed bench --only fisheye`; the READ
 
 from __future__ import annotations
 
+import ctypes
 import os
 from dataclasses import dataclass
 from typing import Protocol
 
 import mujoco
+import numpy as np
 
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swiftshader", "lavapipe")
 
@@ -247,3 +249,25 @@ def skip_sky_mipmaps(con: mujoco.MjrContext, model: mujoco.MjModel, px_per_90deg
         GL.glBindTexture(GL.GL_TEXTURE_CUBE_MAP, 0)
         changed = True
     return changed
+
+
+def read_offscreen_rgba(con: mujoco.MjrContext, out: np.ndarray) -> None:
+    """Read the bottom-left (H, W) pixels of `con`'s offscreen buffer into `out`, (H, W, 4) uint8, bottom row first.
+
+    RGBA is the buffer's own layout, which Mesa copies without converting: 16 against 57 us
+    for mjr_readPixels' RGB on a 316 x 112 fisheye atlas (llvmpipe). Its alpha says which
+    pixels a draw touched: mjr_render clears to alpha 0 and an opaque geom leaves 255
+    (tests/test_fisheye_render.py checks both). The buffer must have no MSAA
+    (con.offSamples == 0): a multisampled one needs resolving first, which mjr_readPixels does.
+    Call with `con`'s GL context current.
+    """
+    from OpenGL import GL  # noqa: PLC0415 - PyOpenGL binds to the back end (PYOPENGL_PLATFORM) at import
+
+    if con.offSamples:
+        raise ValueError("read_offscreen_rgba reads a buffer without MSAA; use mujoco.mjr_readPixels")
+    height, width = out.shape[:2]
+    if out.shape != (height, width, 4) or out.dtype != np.uint8 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous (H, W, 4) uint8 array, got {out.dtype} {out.shape}")
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, int(con.offFBO))
+    GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
+    GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, out.ctypes.data_as(ctypes.c_void_p))

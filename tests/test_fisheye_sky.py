@@ -72,8 +72,8 @@ def test_atlas_rays_agree_with_the_lens_through_the_lookup_tables():
 # -- against MuJoCo's skybox (GL) -------------------------------------------------------
 
 
-def _scene(sky_xml: str) -> mujoco.MjModel:
-    """A floor, a grey box and a box that renders exactly black, under `sky_xml`'s skybox."""
+def _scene(sky_xml: str, more_geoms: str = "") -> mujoco.MjModel:
+    """A floor, a grey box and a box that renders exactly black (and `more_geoms`), under `sky_xml`'s skybox."""
     return mujoco.MjModel.from_xml_string(f"""
     <mujoco>
       <visual><map znear="0.01"/></visual>
@@ -90,6 +90,7 @@ def _scene(sky_xml: str) -> mujoco.MjModel:
         <geom name="black" type="box" size="0.2 0.2 0.6" pos="1.5 -0.6 0.8" material="black"/>
         <camera name="eye" pos="0 0 0.4"/>
         <camera name="eye2" pos="0 0 0.4"/>
+        {more_geoms}
       </worldbody>
     </mujoco>""")
 
@@ -115,6 +116,7 @@ def _poses(model: mujoco.MjModel):
     for yaw, pitch, roll in ((0.0, 0.0, 0.0), (0.3, 0.35, 0.0), (-0.2, 0.0, 0.5), (2.5, -0.2, -0.3)):
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)  # the cameras at their 0.4 m, not in the floor's plane
         _point(model, data, "eye", _roll(sky.level_mount(yaw, pitch), roll))
         _point(model, data, "eye2", _roll(sky.level_mount(yaw + 1.0, pitch * 0.5), -roll))
         yield data
@@ -136,7 +138,7 @@ def test_table_sky_looks_like_mujocos_sky():
 
 @pytest.mark.render
 def test_black_geometry_in_front_of_the_sky_stays_black():
-    # The sky goes where the depth buffer is empty, not where the colour is black.
+    # The sky goes where no face drew (alpha kept its clear value), not where the colour is black.
     model = _scene(GRADIENT)
     data = next(_poses(model))
     with FisheyeRenderer(model, ["eye"]) as table, FisheyeRenderer(model, ["eye"], sky="mujoco") as drawn:
@@ -183,3 +185,20 @@ def test_sky_modes_without_a_skybox_and_under_quality():
         assert cam.sky_mode == "mujoco"  # MSAA blends edges with the empty background
     with pytest.raises(ValueError, match="sky must be one of"):
         FisheyeRenderer(plain, ["eye"], sky="painted")
+
+
+@pytest.mark.render
+def test_sky_shows_through_translucent_geoms():
+    # mjr_render blends a translucent geom without writing depth or full alpha, so a sky painted
+    # afterwards would cover it: such frames have MuJoCo draw the sky (painted, the pane's pixels
+    # were off by up to 103 levels). Made opaque, the same pane leaves the sky to the table again.
+    model = _scene(
+        GRADIENT, '<geom name="pane" type="box" size="0.05 1.2 1.2" pos="1.2 0 1.3" rgba="0.2 0.9 0.2 0.4"/>'
+    )
+    data = next(_poses(model))
+    with FisheyeRenderer(model, ["eye"]) as table, FisheyeRenderer(model, ["eye"], sky="mujoco") as drawn:
+        assert table.sky_mode == "table"
+        np.testing.assert_array_equal(table.render(data), drawn.render(data))
+        model.geom("pane").rgba[3] = 1.0
+        ours, theirs = table.render(data).astype(int), drawn.render(data).astype(int)
+        assert 0 < np.abs(ours - theirs).max() <= 3, "opaque, the pane lets the table paint the sky"

@@ -130,3 +130,44 @@ def test_llvmpipe_threads_never_change_the_image(tmp_path):
         _child(code.replace("sys.argv[1]", repr(str(tmp_path / f"lp{threads}.npy"))), LP_NUM_THREADS=threads)
     a, b = np.load(tmp_path / "lp0.npy"), np.load(tmp_path / "lp2.npy")
     assert a.std() > 10 and np.array_equal(a, b)
+
+
+@pytest.mark.render
+def test_offscreen_rgba_read_matches_mujocos_read_and_its_alpha_marks_what_was_drawn():
+    # The fisheye paints its sky where alpha kept mjr_render's clear value, so that value and an
+    # opaque geom's must differ, and the colour must be what mjr_readPixels reads.
+    model = gl.apply_render_quality(build_demo_scene(), "fast")  # no MSAA: the read takes the buffer as drawn
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    width, height = 96, 64
+    ctx = gl.create_context(width, height)
+    try:
+        con = gl.make_mjr_context(model)
+        try:
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+            scene = mujoco.MjvScene(model, maxgeom=100)
+            scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+            camera = mujoco.MjvCamera()
+            camera.type, camera.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, 0
+            mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, camera, mujoco.mjtCatBit.mjCAT_ALL, scene)
+            rect = mujoco.MjrRect(0, 0, width, height)
+            mujoco.mjr_render(rect, scene, con)
+            rgb = np.empty((height, width, 3), np.uint8)
+            depth = np.empty((height, width), np.float32)
+            mujoco.mjr_readPixels(rgb, depth, rect, con)
+            rgba = np.empty((height, width, 4), np.uint8)
+            gl.read_offscreen_rgba(con, rgba)
+            np.testing.assert_array_equal(rgba[..., :3], rgb)
+            empty = depth >= 1.0
+            assert 0.1 < empty.mean() < 0.9, "the view should hold both geometry and empty background"
+            assert (rgba[..., 3][empty] == 0).all() and (rgba[..., 3][~empty] == 255).all()
+            with pytest.raises(ValueError, match="C-contiguous"):
+                gl.read_offscreen_rgba(con, rgba[..., :3])
+            con.offSamples = 4
+            with pytest.raises(ValueError, match="without MSAA"):
+                gl.read_offscreen_rgba(con, rgba)
+            con.offSamples = 0
+        finally:
+            con.free()
+    finally:
+        ctx.free()

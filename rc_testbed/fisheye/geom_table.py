@@ -26,6 +26,7 @@ _FIELDS = {
     "size": ((np.float32, 3), 40),
     "pos": ((np.float32, 3), 52),
     "mat": ((np.float32, 9), 64),
+    "rgba": ((np.float32, 4), 100),
     "modelrbound": (np.float32, 248),
 }
 _ITEMSIZE = 256
@@ -58,7 +59,7 @@ def geom_table(scene: mujoco.MjvScene) -> np.ndarray | None:
     base = _address(geoms[0].size) - _FIELDS["size"][1]
     if _address(geoms[1].size) - _address(geoms[0].size) != _ITEMSIZE:
         return None
-    for name in ("pos", "mat"):
+    for name in ("pos", "mat", "rgba"):
         if _address(getattr(geoms[0], name)) - base != _FIELDS[name][1]:
             return None
     buffer = (ctypes.c_byte * (_ITEMSIZE * scene.maxgeom)).from_address(base)

@@ -93,7 +93,10 @@ class FisheyeRenderer:
     MuJoCo's own sky when that sky depends on elevation alone (MuJoCo's gradient
     builtin does) and the scene has no MSAA, reflections, fog or model transform;
     otherwise, or with `sky="mujoco"`, MuJoCo draws it on every face. `sky_mode`
-    says which: "table", "mujoco" or "none" (the model has no skybox).
+    says which: "table", "mujoco" or "none" (the model has no skybox). A frame whose
+    scene holds a translucent geom (alpha < 1) has MuJoCo draw the sky even in mode
+    "table": the table's sky is painted afterwards, where no face drew, and would cover
+    what shows through such a geom.
     """
 
     def __init__(
@@ -125,7 +128,7 @@ class FisheyeRenderer:
         # Fixed-point tables make remap about twice as fast as float ones.
         self._map1, self._map2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
         self._atlas = np.empty((self._atlas_h, self._atlas_w, 3), np.uint8)
-        self._depth = np.empty((self._atlas_h, self._atlas_w), np.float32)
+        self._atlas_rgba = np.empty((self._atlas_h, self._atlas_w, 4), np.uint8)
         # Mount-frame ray of every atlas pixel of one mount's row (all rows hold the same).
         row_h = self._atlas_h // n
         rays = cube.atlas_directions(self._viewports, self._atlas_w, self._atlas_h)[:row_h].reshape(-1, 3)
@@ -209,8 +212,16 @@ class FisheyeRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
-        self._draw_atlas(rot, pos, sky_in_faces=self._sky_lut is None)
+        self._draw_atlas(rot, pos, sky_in_faces=self._sky_lut is None or self._scene_has_translucent_geoms())
         return self._atlas
+
+    def _scene_has_translucent_geoms(self) -> bool:
+        """Whether the updated scene holds a geom with alpha < 1. mjr_render draws those (alpha
+        below 0.995) after the opaque ones, blended and without writing depth, so a sky painted
+        afterwards where no face drew would cover them instead of showing through them."""
+        assert self._geom_table is not None  # the table sky needs the table (_choose_sky)
+        ngeom = self._scene.ngeom
+        return bool(ngeom) and float(self._geom_table["rgba"][:ngeom, 3].min()) < 1.0
 
     def _check_open(self) -> None:
         if self._mjr_context is None:
@@ -238,11 +249,14 @@ class FisheyeRenderer:
             scene.flags[_SKYBOX_FLAG] = sky_flag
             if culled is not None:
                 self._set_geom_types(culled[0], culled[1])  # leave the scene as mjv_updateScene made it
-        if sky_in_faces:
-            mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, self._mjr_context)
-        else:
-            # Depth tells which pixels no face drew on: where the table sky goes.
-            mujoco.mjr_readPixels(self._atlas, self._depth, self._atlas_rect, self._mjr_context)
+        con = self._mjr_context
+        assert con is not None  # _check_open ran
+        if con.offSamples:  # mjr_readPixels resolves MSAA first; the table sky never runs with it
+            mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, con)
+            return
+        gl.read_offscreen_rgba(con, self._atlas_rgba)
+        cv2.cvtColor(self._atlas_rgba, cv2.COLOR_RGBA2RGB, dst=self._atlas)
+        if not sky_in_faces:
             self._paint_sky(rot)
 
     # -- the sky ---------------------------------------------------------------------------
@@ -255,6 +269,7 @@ class FisheyeRenderer:
             return "none"
         if (
             sky_option == "mujoco"
+            or self._geom_table is None  # it watches the scene for translucent geoms
             or self.quality.offsamples  # MSAA blends edges with the empty background
             or scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
             or scene.flags[mujoco.mjtRndFlag.mjRND_FOG]
@@ -288,8 +303,9 @@ class FisheyeRenderer:
 
     def _paint_sky(self, rot: np.ndarray) -> None:
         """Paint the table sky into the atlas pixels no face drew on, for mounts at `rot` (M, 3, 3)."""
-        # 255 where the depth buffer kept its clear value. OpenCV takes a scalar src2; its stubs list arrays only.
-        empty = cv2.compare(self._depth, 1.0, cv2.CMP_GE)  # type: ignore[call-overload]
+        # 255 where alpha kept its clear value: no face drew there. OpenCV takes a scalar src2; its stubs list
+        # arrays only.
+        empty = cv2.compare(cv2.extractChannel(self._atlas_rgba, 3), 0, cv2.CMP_EQ)  # type: ignore[call-overload]
         up_in_mounts = rot[:, 2, :].astype(np.float32)  # row 2 of R: world z in mount coordinates
         z = (up_in_mounts @ self._atlas_rays_t).reshape(self._atlas_h, self._atlas_w)  # world z of each ray
         assert self._sky_lut is not None  # painted only in sky mode "table", which set it
