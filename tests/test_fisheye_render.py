@@ -215,3 +215,77 @@ def test_stacking_faces_in_the_atlas_changes_the_image_by_at_most_two_levels(mon
     difference = np.abs(stacked - before).max(axis=-1)
     assert difference.max() <= 2
     assert (difference > 0).mean() < 0.005
+
+
+def _track_frame():
+    from rc_testbed.world.scene import build_model
+
+    model = build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def _without_face_buffers(cam: FisheyeRenderer) -> FisheyeRenderer:
+    """`cam` drawing every face into its viewport of the one atlas buffer, as with shadows."""
+    assert cam._face_buffers is not None
+    cam._face_buffers.free()
+    cam._face_buffers = None
+    return cam
+
+
+def test_faces_drawn_in_their_own_buffers_change_the_image_by_at_most_two_levels():
+    # Each face has its own framebuffer so that mjr_render's clear covers all of it (fast on
+    # llvmpipe) and is read into its place in the atlas. Drawn at another place, a face
+    # rasterises a hair differently: a few pixels may move by a level or two, never more,
+    # against every face drawn in the one atlas buffer (track scene, both mounts).
+    model, data = _track_frame()
+    mounts = ["car0/fisheye", "car1/fisheye"]
+    with FisheyeRenderer(model, mounts) as own, _without_face_buffers(FisheyeRenderer(model, mounts)) as shared:
+        ours, theirs = own.render(data).astype(int), shared.render(data).astype(int)
+    difference = np.abs(ours - theirs).max(axis=-1)
+    assert difference.max() <= 2
+    assert (difference > 0).mean() < 0.005
+
+
+def test_shadows_keep_every_face_in_the_atlas():
+    # MuJoCo's shadow pass binds its own buffer in the middle of mjr_render, so faces drawn with
+    # shadows cannot go to their own buffers: the renderer draws them in the atlas instead.
+    from rc_testbed.gl import RenderQuality
+
+    shadows_no_msaa = RenderQuality("shadows", shadows=True, reflections=False, offsamples=0, shadowsize_px=1024)
+    model = build_demo_scene()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    lens = FisheyeLens(size=64)
+    with (
+        FisheyeRenderer(model, ["car1/fisheye"], lens=lens, quality=shadows_no_msaa) as cam,
+        _without_face_buffers(FisheyeRenderer(model, ["car1/fisheye"], lens=lens, quality=shadows_no_msaa)) as atlas,
+        FisheyeRenderer(model, ["car1/fisheye"], lens=lens) as no_shadows,
+    ):
+        shadowed = cam.render(data)
+        np.testing.assert_array_equal(shadowed, atlas.render(data))
+        assert np.abs(shadowed.astype(int) - no_shadows.render(data)).max() > 30, "the shadows should show"
+
+
+def test_eye_views_write_the_cameras_the_bindings_read():
+    from rc_testbed.fisheye import eye_table
+
+    model = build_demo_scene()
+    scene = mujoco.MjvScene(model, maxgeom=100)
+    views = eye_table.eye_table(scene)
+    assert views is not None
+    floats, ints = views
+    floats[:, eye_table.POSE_AND_FRUSTUM] = np.arange(13, dtype=np.float32)
+    floats[:, eye_table.NEAR], floats[:, eye_table.FAR], ints[:, eye_table.ORTHOGRAPHIC] = 0.25, 40.0, 1
+    for eye in scene.camera:
+        np.testing.assert_array_equal(np.concatenate([eye.pos, eye.forward, eye.up]), np.arange(9))
+        assert (eye.frustum_center, eye.frustum_width, eye.frustum_bottom, eye.frustum_top) == (9, 10, 11, 12)
+        assert (eye.frustum_near, eye.frustum_far, eye.orthographic) == (0.25, 40.0, 1)
+    # The renderer without the views (as if the struct had changed) draws the same images.
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with FisheyeRenderer(model, list(MOUNTS)) as viewed, FisheyeRenderer(model, list(MOUNTS)) as bound:
+        bound._eye_views = None
+        np.testing.assert_array_equal(viewed.render(data), bound.render(data))

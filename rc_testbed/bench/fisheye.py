@@ -2,7 +2,8 @@
 
 All figures come from one run on one scene, so their ratio is meaningful on a
 shared, noisy machine. Targets on the project's 2-core llvmpipe machines: one
-185 deg 160x160 fisheye at most 2x one pinhole 160x160 frame; two mounts >= 50 fps.
+185 deg 160x160 fisheye at most 1.5x one pinhole 160x160 frame; two
+mounts >= 50 fps.
 
 On llvmpipe the run also measures the same figures in a child process with
 llvmpipe's own threaded default (LP_NUM_THREADS = cores), the baseline of the
@@ -173,7 +174,7 @@ def run(quick: bool = False) -> list[Figure]:
             "the same, MuJoCo drawing the sky on every face (the baseline of the sky table)",
         ),
         Figure("fisheye.two_mounts_fps", two, "frames/s", "both mounts per frame; target >= 50"),
-        Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 2"),
+        Figure("fisheye.cost_ratio", pin / one, "x pinhole", "one fisheye frame / one pinhole frame; target <= 1.5"),
     ]
     if info.software and info.llvmpipe_threads.strip() == "0":
         # The baseline of rc_testbed's LP_NUM_THREADS=0: llvmpipe's own default, a raster thread per core.

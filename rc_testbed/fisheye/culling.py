@@ -53,6 +53,39 @@ def frustum_planes(
     return normals, offsets
 
 
+def geom_columns(centres: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(3, 4G): the geoms' centres (G, 3) as columns, then each geom's three box axes (G, 3, 3,
+    columns = the axes) as columns, geom by geom: one matrix product projects them all on a plane."""
+    centres, axes = np.asarray(centres, float), np.asarray(axes, float)
+    return np.concatenate([centres.T, axes.transpose(1, 0, 2).reshape(3, -1)], axis=1)
+
+
+def half_size_matrix(half_sizes: np.ndarray) -> np.ndarray:
+    """(3G, G): column g holds geom g's box half sizes (G, 3) in its three rows of geom_columns' axes."""
+    half_sizes = np.asarray(half_sizes, float)
+    n = len(half_sizes)
+    matrix = np.zeros((3 * n, n))
+    matrix[np.arange(3 * n), np.repeat(np.arange(n), 3)] = half_sizes.reshape(-1)
+    return matrix
+
+
+def columns_visible(
+    normals: np.ndarray, offsets: np.ndarray, columns: np.ndarray, half_sizes: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """bounds_visible for geoms given as geom_columns and half_size_matrix: (F, G) bool.
+
+    Two matrix products test every plane against every geom's sphere and box, where a
+    broadcast product over the geoms' axes costs many numpy calls a frame.
+    """
+    f, k, _ = normals.shape
+    n = columns.shape[1] // 4
+    projections = normals.reshape(f * k, 3) @ columns  # (F*6, 4G): centres, then box axes
+    dist = projections[:, :n] + offsets.reshape(f * k, 1)
+    extent = np.minimum(np.abs(projections[:, n:]) @ half_sizes, radii)  # the smaller of box and sphere
+    visible: np.ndarray = ~(dist > extent).reshape(f, k, n).any(axis=1)
+    return visible
+
+
 def bounds_visible(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -71,10 +104,10 @@ def bounds_visible(
     (a car's body shell, a wheel) whose sphere reaches far beyond it; for a geom without
     one, half sizes equal to its radius give a cube around the sphere, never the smaller.
     """
-    f, k, _ = normals.shape
-    planes = normals.reshape(f * k, 3)
-    dist = planes @ np.asarray(centres, float).T + offsets.reshape(f * k, 1)  # (F*6, G)
-    box_extent = (np.abs(np.matmul(planes, axes)) @ np.asarray(half_sizes, float)[:, :, None])[..., 0]  # (G, F*6)
-    extent = np.minimum(box_extent.T, np.asarray(radii, float))
-    visible: np.ndarray = ~(dist > extent).reshape(f, k, -1).any(axis=1)
-    return visible
+    return columns_visible(
+        np.asarray(normals, float),
+        np.asarray(offsets, float),
+        geom_columns(centres, axes),
+        half_size_matrix(half_sizes),
+        np.asarray(radii, float),
+    )

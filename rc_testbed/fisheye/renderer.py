@@ -1,16 +1,19 @@
 """FisheyeRenderer: fisheye images at named cameras of any MjModel, headless (EGL).
 
 Per frame: one mjv_updateScene, then for every face of every mount the scene's
-OpenGL camera is pointed along that face and mjr_render draws into the face's
-viewport of one offscreen buffer; one mjr_readPixels reads the whole atlas back,
-and one cv2.remap through precomputed tables resamples it into all fisheye
-images. On llvmpipe the per-call overhead and the readback dominate small
-images, so batching every face of every mount into one buffer is what keeps a
-185 deg fisheye near the cost of a single pinhole frame (see rc_testbed.bench.fisheye).
+OpenGL cameras are pointed along that face and mjr_render draws it into a
+framebuffer of the face's own size (rc_testbed.fisheye.face_buffers: a clear that
+covers a whole buffer is nearly free on llvmpipe, one of part of a buffer is not);
+each face is read back into its place in one atlas, and one cv2.remap through
+precomputed tables resamples the atlas into all fisheye images. On llvmpipe the
+per-call overhead and the readback dominate small images, so batching every face of
+every mount into one atlas is what keeps a 185 deg fisheye near the cost of a single
+pinhole frame (see rc_testbed.bench.fisheye). With shadows or MSAA the faces are drawn
+in viewports of MuJoCo's one offscreen buffer instead.
 Each face also skips the geoms wholly outside its frustum (rc_testbed.fisheye.culling),
 which leaves the image unchanged and saves the draws no face would show, and a sky
 that depends only on elevation is painted once per fisheye image from a calibrated
-table instead of on every face (rc_testbed.fisheye.sky).
+table instead of on every face (rc_testbed.fisheye.sky), where alpha says no face drew.
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ import mujoco
 import numpy as np
 
 from rc_testbed import gl
-from rc_testbed.fisheye import cube, culling, sky
+from rc_testbed.fisheye import cube, culling, eye_table, sky
+from rc_testbed.fisheye.face_buffers import FaceBuffers
 from rc_testbed.fisheye.geom_table import GEOM_FIELD_OFFSETS, GEOM_ITEMSIZE, geom_table
 from rc_testbed.fisheye.lens import FisheyeLens
 
@@ -45,8 +49,7 @@ _BOXED = tuple(
 )
 _OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 _SKYBOX_FLAG = mujoco.mjtRndFlag.mjRND_SKYBOX
-# In a geom's 64 float32 words (geom_table): pos, then mat.
-_POS_MAT = slice(GEOM_FIELD_OFFSETS["pos"] // 4, GEOM_FIELD_OFFSETS["mat"] // 4 + 9)
+_SHADOW_FLAG = mujoco.mjtRndFlag.mjRND_SHADOW
 # The bytes of a geom that say which model geom it is and how big.
 _LAYOUT_KEY_FIELDS = (("type", 4), ("objtype", 4), ("objid", 4), ("size", 12), ("modelrbound", 4))
 _LAYOUT_KEY_BYTES = np.concatenate(
@@ -114,6 +117,7 @@ class FisheyeRenderer:
             raise ValueError(f"sky must be one of {SKY_MODES}, got {sky!r}")
         self._gl_context: gl.OpenGLContext | None = None
         self._mjr_context: mujoco.MjrContext | None = None
+        self._face_buffers: FaceBuffers | None = None
         self.model = model
         self.mounts = [mounts] if isinstance(mounts, str) else list(mounts)
         self._cam_ids = resolve_mounts(model, self.mounts)
@@ -138,7 +142,11 @@ class FisheyeRenderer:
         # Face orientations per viewport, in the mount frame: (V, 3, 2), columns [forward, up].
         self._face_axes_columns = np.array([np.column_stack([vp.face.forward, vp.face.up]) for vp in self._viewports])
         self._face_mounts = np.array([vp.mount for vp in self._viewports])
-        self._face_extents = [(vp.face.a0, vp.face.a1, vp.face.b0, vp.face.b1) for vp in self._viewports]
+        # Each face's frustum (center, width, bottom, top) at unit near distance, float64 as Python
+        # multiplied it before (then rounded to float32 by the write).
+        self._face_frusta = np.array(
+            [[0.5 * (f.a0 + f.a1), 0.5 * (f.a1 - f.a0), f.b0, f.b1] for f in (vp.face for vp in self._viewports)]
+        )
         self.cull = bool(cull)
         self._frusta_key: tuple[float, float] | None = None
         self._cull_key: tuple[object, ...] | None = None
@@ -147,13 +155,15 @@ class FisheyeRenderer:
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._geom_table = geom_table(self._scene)
         if self._geom_table is not None:
-            # The same buffer as bytes and as float32 words, one row per geom: one read gathers
-            # several fields of the culled geoms, one copy keys which geoms the scene holds.
+            # The same buffer as bytes, one row per geom, and as float32 words, flat: one copy keys
+            # which geoms the scene holds, one read gathers the culled geoms' centres and axes.
             self._geom_bytes = self._geom_table.view(np.uint8).reshape(-1, GEOM_ITEMSIZE)
-            self._geom_floats = self._geom_table.view(np.float32).reshape(-1, GEOM_ITEMSIZE // 4)
+            self._geom_words = self._geom_table.view(np.float32).reshape(-1)
             self._geom_types = self._geom_table["type"]
-        # The scene's two GL cameras (eyes) and views of their vectors, made once: each attribute
-        # read builds a new wrapper, and the face loop writes them five times a frame.
+            self._geom_alphas = self._geom_table["rgba"][:, 3]
+        # The scene's two GL cameras (eyes): one numpy view of both when their struct is as expected,
+        # else their wrappers and vector views, made once (each attribute read builds a new wrapper).
+        self._eye_views = eye_table.eye_table(self._scene)
         self._eyes = (self._scene.camera[0], self._scene.camera[1])
         self._eye_vectors = [(eye.pos, eye.forward, eye.up) for eye in self._eyes]
         gl.apply_scene_quality(self._scene, self.quality)
@@ -164,6 +174,9 @@ class FisheyeRenderer:
 
         self._gl_context = gl.create_context(self._atlas_w, self._atlas_h)
         self._mjr_context = self._make_mjr_context(model)
+        if not self._mjr_context.offSamples:  # multisampled faces are drawn in the atlas, which resolves them
+            self._face_buffers = FaceBuffers(self._viewports, self._atlas_w, self._atlas_h)
+            mujoco.mjr_restoreBuffer(self._mjr_context)
         self._sky_lut: np.ndarray | None = None
         self.sky_calibration_error: float | None = None  # levels between orientations' sky tables, when calibrated
         self.sky_mode = self._choose_sky(sky)
@@ -219,9 +232,8 @@ class FisheyeRenderer:
         """Whether the updated scene holds a geom with alpha < 1. mjr_render draws those (alpha
         below 0.995) after the opaque ones, blended and without writing depth, so a sky painted
         afterwards where no face drew would cover them instead of showing through them."""
-        assert self._geom_table is not None  # the table sky needs the table (_choose_sky)
         ngeom = self._scene.ngeom
-        return bool(ngeom) and float(self._geom_table["rgba"][:ngeom, 3].min()) < 1.0
+        return bool(ngeom) and float(self._geom_alphas[:ngeom].min()) < 1.0
 
     def _check_open(self) -> None:
         if self._mjr_context is None:
@@ -239,22 +251,30 @@ class FisheyeRenderer:
         near, far = self._near_far()
         # World-frame forward/up of every face: mount rotation times face axes.
         axes = np.matmul(rot[self._face_mounts], self._face_axes_columns)  # (V, 3, 2): one call, not two einsums
-        forward, up = axes[:, :, 0], axes[:, :, 1]
+        # Every face's GL camera, (V, 13) words of an mjvGLCamera: pos, forward, up, then its frustum at `near`.
+        cameras = np.concatenate(
+            [pos[self._face_mounts], axes[:, :, 0], axes[:, :, 1], self._face_frusta * near], axis=1
+        ).astype(np.float32)
         culled = self._face_geom_types(rot, pos, near, far)
+        # MuJoCo's shadow pass rebinds its own buffer mid-render: with shadows, faces go to the atlas.
+        face_buffers = None if scene.flags[_SHADOW_FLAG] else self._face_buffers
         sky_flag = scene.flags[_SKYBOX_FLAG]
         scene.flags[_SKYBOX_FLAG] = sky_flag and sky_in_faces
         try:
-            self._render_faces(scene, pos, forward, up, near, far, culled)
+            self._render_faces(scene, cameras, near, far, culled, face_buffers)
         finally:
             scene.flags[_SKYBOX_FLAG] = sky_flag
             if culled is not None:
                 self._set_geom_types(culled[0], culled[1])  # leave the scene as mjv_updateScene made it
         con = self._mjr_context
         assert con is not None  # _check_open ran
-        if con.offSamples:  # mjr_readPixels resolves MSAA first; the table sky never runs with it
+        if face_buffers is not None:
+            face_buffers.read_into(self._atlas_rgba)
+        elif con.offSamples:  # mjr_readPixels resolves MSAA first; the table sky never runs with it
             mujoco.mjr_readPixels(self._atlas, None, self._atlas_rect, con)
             return
-        gl.read_offscreen_rgba(con, self._atlas_rgba)
+        else:
+            gl.read_offscreen_rgba(con, self._atlas_rgba)
         cv2.cvtColor(self._atlas_rgba, cv2.COLOR_RGBA2RGB, dst=self._atlas)
         if not sky_in_faces:
             self._paint_sky(rot)
@@ -314,29 +334,39 @@ class FisheyeRenderer:
     def _render_faces(
         self,
         scene: mujoco.MjvScene,
-        pos: np.ndarray,
-        forward: np.ndarray,
-        up: np.ndarray,
+        cameras: np.ndarray,
         near: float,
         far: float,
         culled: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        face_buffers: FaceBuffers | None,
     ) -> None:
-        """One mjr_render per viewport, each with its face's camera and (if culling) geom types."""
+        """One mjr_render per viewport, each with its face's camera (a row of `cameras`) and (if
+        culling) geom types, into the face's own buffer if given, else into its viewport of the atlas."""
         # Both eyes get the same camera: mjr_render averages them in mono.
-        for eye in self._eyes:
-            eye.frustum_near, eye.frustum_far, eye.orthographic = near, far, 0
-        for v, (vp, rect, (a0, a1, b0, b1)) in enumerate(zip(self._viewports, self._rects, self._face_extents)):
-            for eye, (eye_pos, eye_forward, eye_up) in zip(self._eyes, self._eye_vectors):
-                eye_pos[:] = pos[vp.mount]
-                eye_forward[:] = forward[v]
-                eye_up[:] = up[v]
-                eye.frustum_bottom = b0 * near
-                eye.frustum_top = b1 * near
-                eye.frustum_center = 0.5 * (a0 + a1) * near
-                eye.frustum_width = 0.5 * (a1 - a0) * near
+        views = self._eye_views
+        if views is not None:
+            floats, ints = views
+            floats[:, eye_table.NEAR], floats[:, eye_table.FAR], ints[:, eye_table.ORTHOGRAPHIC] = near, far, 0
+        else:
+            for eye in self._eyes:
+                eye.frustum_near, eye.frustum_far, eye.orthographic = near, far, 0
+        rects = self._rects if face_buffers is None else face_buffers.rects
+        for v, rect in enumerate(rects):
+            if views is not None:
+                views[0][:, eye_table.POSE_AND_FRUSTUM] = cameras[v]
+            else:
+                self._write_eyes(cameras[v])
             if culled is not None:
                 self._set_geom_types(culled[0], culled[2][v])
+            if face_buffers is not None:
+                face_buffers.bind(v)  # mjr_render binds the context's own buffer again as it returns
             mujoco.mjr_render(rect, scene, self._mjr_context)
+
+    def _write_eyes(self, camera: np.ndarray) -> None:
+        """Write one face's camera (13 words, as in `cameras`) into both eyes through the bindings."""
+        for eye, (eye_pos, eye_forward, eye_up) in zip(self._eyes, self._eye_vectors):
+            eye_pos[:], eye_forward[:], eye_up[:] = camera[0:3], camera[3:6], camera[6:9]
+            eye.frustum_center, eye.frustum_width, eye.frustum_bottom, eye.frustum_top = map(float, camera[9:13])
 
     def _face_geom_types(
         self, rot: np.ndarray, pos: np.ndarray, near: float, far: float
@@ -358,23 +388,20 @@ class FisheyeRenderer:
             or scene.enabletransform
         ):
             return None
-        rows, own_types, radii, half_sizes = self._cull_layout(scene.ngeom, far)
+        rows, own_types, radii, half_sizes, gather = self._cull_layout(scene.ngeom, far)
         if not len(own_types):
             return None  # nothing the faces could skip
-        # pos (3) and mat (9, row-major: its columns are the geom's axes) of every culled geom, one read.
-        placed = self._geom_floats[rows, _POS_MAT].astype(float)
-        centres, geom_axes = placed[:, :3], placed[:, 3:].reshape(-1, 3, 3)
+        # The culled geoms' centres and box axes as culling.geom_columns, in one read of the scene.
+        columns = self._geom_words[gather].astype(float)
         normals, offsets = self._face_planes(near, far)
-        n_faces = len(self._viewports) // len(self._cam_ids)
-        face_types = np.empty((len(self._viewports), len(own_types)), np.int32)
-        for m in range(len(self._cam_ids)):
-            # A mount-frame plane n.q + o is (R n).x + o - (R n).p in the world (R's columns are
-            # the mount's axes), so the geoms stay where the scene has them.
-            world_normals = normals @ rot[m].T
-            visible = culling.bounds_visible(
-                world_normals, offsets - world_normals @ pos[m], centres, radii, geom_axes, half_sizes
-            )
-            face_types[m * n_faces : (m + 1) * n_faces] = np.where(visible, own_types, _NO_GEOM)  # mount by mount
+        # A mount-frame plane n.q + o is (R n).x + o - (R n).p in the world (R's columns are the
+        # mount's axes), so the geoms stay where the scene has them; every mount's at once.
+        world_normals = np.matmul(normals.reshape(-1, 3), rot.transpose(0, 2, 1))  # (M, F*6, 3)
+        world_offsets = offsets.reshape(-1) - np.matmul(world_normals, pos[:, :, None])[..., 0]
+        visible = culling.columns_visible(
+            world_normals.reshape(-1, 6, 3), world_offsets.reshape(-1, 6), columns, half_sizes, radii
+        )  # (V, G): viewports are mount by mount, faces in the same order within each
+        face_types = np.where(visible, own_types, _NO_GEOM).astype(np.int32)
         return rows, own_types, face_types
 
     def _face_planes(self, near: float, far: float) -> tuple[np.ndarray, np.ndarray]:
@@ -390,7 +417,8 @@ class FisheyeRenderer:
 
     def _cull_layout(self, ngeom: int, far: float) -> tuple[np.ndarray, ...]:
         """(the scene rows of the culled geoms, their types, their padded radii, their padded box
-        half sizes (G, 3)).
+        half sizes as culling.half_size_matrix (3G, G), and the flat indices into the scene's geom
+        words that read their culling.geom_columns (3, 4G)).
 
         Only the model's own bounded geoms are culled: by modelrbound about pos and, for the
         primitive shapes, by the box their size describes. Planes are drawn in every face (one
@@ -413,9 +441,24 @@ class FisheyeRenderer:
             half_sizes[unboxed] = radii[unboxed, None]  # a cube around the sphere: the sphere decides
             # The scene stores float32: pad the bounds by far more than its rounding.
             pad = (1.0 + 1e-4, 1e-6 * far)
-            self._cull_cache = (rows, culled_types, radii * pad[0] + pad[1], half_sizes * pad[0] + pad[1])
+            padded = culling.half_size_matrix(half_sizes * pad[0] + pad[1])
+            self._cull_cache = (rows, culled_types, radii * pad[0] + pad[1], padded, self._columns_gather(rows))
             self._cull_key = key
         return self._cull_cache
+
+    def _columns_gather(self, rows: np.ndarray) -> np.ndarray:
+        """Flat indices into self._geom_words that read culling.geom_columns of the geoms in `rows`:
+        row i holds coordinate i of every centre, then of every box axis (mat's column), geom by geom."""
+        words = GEOM_ITEMSIZE // 4
+        starts = rows[:, None] * words  # (G, 1)
+        pos, mat = GEOM_FIELD_OFFSETS["pos"] // 4, GEOM_FIELD_OFFSETS["mat"] // 4
+        # mat is row-major: coordinate i of axis (column) j is mat[3 i + j].
+        return np.stack(
+            [
+                np.concatenate([(starts + pos + i).ravel(), (starts + mat + 3 * i + np.arange(3)).ravel()])
+                for i in range(3)
+            ]
+        )
 
     def _set_geom_types(self, rows: np.ndarray, types: np.ndarray) -> None:
         """Write `types` into the scene's geoms `rows` (mjr_render draws nothing for mjGEOM_NONE)."""
@@ -434,6 +477,9 @@ class FisheyeRenderer:
         if self._mjr_context is not None:
             if self._gl_context is not None:
                 self._gl_context.make_current()
+            if self._face_buffers is not None:
+                self._face_buffers.free()
+                self._face_buffers = None
             self._mjr_context.free()
             self._mjr_context = None
         if self._gl_context is not None:
