@@ -247,7 +247,7 @@ def test_a_randomised_overtake_renders_the_same_with_and_without_culling():
 
 @pytest.mark.render
 def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
-    # A plane between the geoms (planes are never culled): the culled rows skip it, and the faces'
+    # An infinite plane between the geoms (never culled): the culled rows skip it, and the faces'
     # types must still land on the right geoms.
     xml = """
     <mujoco>
@@ -255,7 +255,7 @@ def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
         <light pos="0 0 3"/>
         <body name="rig"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><camera name="eye"/></body>
         <geom type="box" size="0.2 0.2 0.2" pos="0 0 -1" rgba="1 0 0 1"/>
-        <geom type="plane" size="4 4 0.1" pos="0 -0.8 0" zaxis="0 1 0" rgba="0.3 0.5 0.3 1"/>
+        <geom type="plane" size="0 0 0.1" pos="0 -0.8 0" zaxis="0 1 0" rgba="0.3 0.5 0.3 1"/>
         <geom type="sphere" size="0.2" pos="0 0 1.5" rgba="0 0 1 1"/>
         <geom type="capsule" size="0.1 0.3" pos="1.2 0 -0.4" rgba="0 1 0 1"/>
         <geom type="ellipsoid" size="0.1 0.2 0.3" pos="-1.1 0.4 0.2" rgba="1 1 0 1"/>
@@ -360,3 +360,37 @@ def test_a_capsule_whose_end_cap_alone_reaches_into_view_is_drawn():
         a, b = culled.render(data)[0], full.render(data)[0]
     assert b[80, 80].min() > 200, "the tip should show at the image centre"
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.render
+def test_a_finite_plane_is_culled_by_its_rectangle_and_an_infinite_one_never():
+    # A camera above a finite floor, turned about: the floor drops out of the faces that look away
+    # from it, the images stay those of the unculled renderer, and an infinite wall is kept.
+    xml = """
+    <mujoco>
+      <worldbody>
+        <light pos="0 0 3"/>
+        <body name="rig" pos="0 0 0.5"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+          <camera name="eye"/></body>
+        <geom name="floor" type="plane" size="3 2 0.5" rgba="0.3 0.5 0.3 1"/>
+        <geom name="wall" type="plane" size="0 0 0.5" pos="0 6 0" zaxis="0 -1 0" rgba="0.6 0.4 0.3 1"/>
+        <geom type="box" size="0.2 0.2 0.2" pos="1 0 0.2" rgba="1 0 0 1"/>
+      </worldbody>
+    </mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetData(model, data)
+    rng = np.random.default_rng(11)
+    looking_up = np.array([0.0, 1.0, 0.0, 0.0])  # the camera's -z (its view) turned to the world's +z
+    floor_hidden = 0
+    with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
+        for quat in [looking_up, *rng.normal(size=(5, 4))]:
+            data.qpos[3:7] = quat / np.linalg.norm(quat)
+            mujoco.mj_forward(model, data)
+            np.testing.assert_array_equal(culled.render(data), full.render(data))
+            rows, _, face_types = culled._face_geom_types(
+                data.cam_xmat[:1].reshape(-1, 3, 3), data.cam_xpos[:1], *culled._near_far()
+            )
+            assert rows.tolist() == [0, 2], rows  # the scene's floor and box; the wall is not a culled row
+            floor_hidden += int((face_types[:, 0] == mujoco.mjtGeom.mjGEOM_NONE).sum())
+    assert floor_hidden > 0

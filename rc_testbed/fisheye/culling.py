@@ -3,9 +3,8 @@
 mjr_render draws every geom of the scene in every pass; on llvmpipe each drawn
 geom costs vertex work and, if it is near the camera, a lot of fill, so five
 cube faces pay five times for geoms that most faces never show (the car's own
-body under the camera, the other car). Planes are not culled: one outside a face
-is clipped before it costs any fill (culling the floor in the up face saved
-about as much as the test cost).
+body under the camera, the other car). A finite plane is culled by its rectangle
+(a box of no height: the floor in a face that looks up); an infinite one is never.
 These tests only ever say "invisible" when a geom's bounding volumes lie wholly
 outside a face's frustum, so skipping those geoms leaves the image unchanged.
 They ignore shadows and reflections, which can bring off-screen geoms on screen:

@@ -421,23 +421,29 @@ class FisheyeRenderer:
         words that read their culling.geom_columns (3, 4G)).
 
         Only the model's own bounded geoms are culled: by modelrbound about pos and, for the
-        primitive shapes, by the box their size describes. Planes are drawn in every face (one
-        outside a face's frustum is clipped before it costs any fill: culling the floor in the
-        up face saved about what its test cost), and so are decorations, sites and the rest.
-        Which geoms those are changes only when the scene's list does (their type, object and
-        size bytes), so the answer is kept.
+        primitive shapes, by the box their size describes; a finite plane by its rectangle
+        alone (the floor in a face that looks up: its test adds a column to the same matrix
+        products, where a test of its own cost what skipping its draw saved). Infinite planes
+        are drawn in every face, and so are decorations, sites and the rest. Which geoms
+        those are changes only when the scene's list does (their type, object and size bytes),
+        so the answer is kept.
         """
         key = (self._geom_bytes[:ngeom, _LAYOUT_KEY_BYTES].tobytes(), far)
         if self._cull_key != key:
             assert self._geom_table is not None  # culling needs the table
             table = self._geom_table[:ngeom]
             types, objtypes, objids, rbounds = table["type"], table["objtype"], table["objid"], table["modelrbound"]
-            rows = np.flatnonzero((objtypes == _OBJ_GEOM) & (objids >= 0) & (types != _PLANE) & (rbounds > 0))
-            radii = rbounds[rows].astype(float)
+            sizes = table["size"]
+            finite_plane = (types == _PLANE) & (sizes[:, 0] > 0) & (sizes[:, 1] > 0)  # size 0: infinite that way
+            bounded = ((types != _PLANE) & (rbounds > 0)) | finite_plane
+            rows = np.flatnonzero((objtypes == _OBJ_GEOM) & (objids >= 0) & bounded)
             culled_types = types[rows].astype(np.int32)
-            half_sizes = table["size"][rows].astype(float)
+            planes = culled_types == _PLANE
+            radii = np.where(planes, np.inf, rbounds[rows])  # a plane's rbound is 0: its rectangle decides
+            half_sizes = sizes[rows].astype(float)
+            half_sizes[planes, 2] = 0.0  # a plane's size[2] is its grid spacing: it is flat
             half_sizes[culled_types == _CAPSULE, 2] += half_sizes[culled_types == _CAPSULE, 0]  # the end caps
-            unboxed = ~np.isin(culled_types, _BOXED)
+            unboxed = ~np.isin(culled_types, _BOXED + (_PLANE,))
             half_sizes[unboxed] = radii[unboxed, None]  # a cube around the sphere: the sphere decides
             # The scene stores float32: pad the bounds by far more than its rounding.
             pad = (1.0 + 1e-4, 1e-6 * far)
