@@ -261,22 +261,28 @@ def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
         <geom type="ellipsoid" size="0.1 0.2 0.3" pos="-1.1 0.4 0.2" rgba="1 1 0 1"/>
       </worldbody>
     </mujoco>"""
+    hidden = 0
+    for rows, face_types in _turned_rig(xml, np.random.default_rng(5).normal(size=(4, 4))):
+        assert rows.tolist() == [0, 2, 3, 4], rows
+        hidden += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
+    assert hidden > 0
+
+
+def _turned_rig(xml: str, quats):
+    """(culled rows, face types) with the free body `rig` turned to each of `quats`, after asserting
+    that the culled and unculled renderers draw the same images of `xml` at its camera `eye`."""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
-    rng = np.random.default_rng(5)
+    mujoco.mj_resetData(model, data)
     with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
-        hidden = 0
-        for _ in range(4):
-            quat = rng.normal(size=4)
+        for quat in quats:
             data.qpos[3:7] = quat / np.linalg.norm(quat)
             mujoco.mj_forward(model, data)
             np.testing.assert_array_equal(culled.render(data), full.render(data))
             rows, _, face_types = culled._face_geom_types(
                 data.cam_xmat[:1].reshape(-1, 3, 3), data.cam_xpos[:1], *culled._near_far()
             )
-            hidden += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
-        assert isinstance(rows, np.ndarray) and rows.tolist() == [0, 2, 3, 4], rows
-        assert hidden > 0
+            yield rows, face_types
 
 
 @pytest.mark.render
@@ -377,20 +383,9 @@ def test_a_finite_plane_is_culled_by_its_rectangle_and_an_infinite_one_never():
         <geom type="box" size="0.2 0.2 0.2" pos="1 0 0.2" rgba="1 0 0 1"/>
       </worldbody>
     </mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    mujoco.mj_resetData(model, data)
-    rng = np.random.default_rng(11)
     looking_up = np.array([0.0, 1.0, 0.0, 0.0])  # the camera's -z (its view) turned to the world's +z
     floor_hidden = 0
-    with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
-        for quat in [looking_up, *rng.normal(size=(5, 4))]:
-            data.qpos[3:7] = quat / np.linalg.norm(quat)
-            mujoco.mj_forward(model, data)
-            np.testing.assert_array_equal(culled.render(data), full.render(data))
-            rows, _, face_types = culled._face_geom_types(
-                data.cam_xmat[:1].reshape(-1, 3, 3), data.cam_xpos[:1], *culled._near_far()
-            )
-            assert rows.tolist() == [0, 2], rows  # the scene's floor and box; the wall is not a culled row
-            floor_hidden += int((face_types[:, 0] == mujoco.mjtGeom.mjGEOM_NONE).sum())
+    for rows, face_types in _turned_rig(xml, [looking_up, *np.random.default_rng(11).normal(size=(5, 4))]):
+        assert rows.tolist() == [0, 2], rows  # the scene's floor and box; the wall is not a culled row
+        floor_hidden += int((face_types[:, 0] == mujoco.mjtGeom.mjGEOM_NONE).sum())
     assert floor_hidden > 0
