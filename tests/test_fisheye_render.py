@@ -289,3 +289,22 @@ def test_eye_views_write_the_cameras_the_bindings_read():
     with FisheyeRenderer(model, list(MOUNTS)) as viewed, FisheyeRenderer(model, list(MOUNTS)) as bound:
         bound._eye_views = None
         np.testing.assert_array_equal(viewed.render(data), bound.render(data))
+
+
+def test_face_buffers_keep_mujocos_depth_format():
+    # MuJoCo draws with a reversed depth range into 32-bit float depth where the GL has it; a face
+    # buffer with coarser depth could resolve near-coincident surfaces differently.
+    from OpenGL import GL
+
+    def depth_format(renderbuffer: int) -> int:
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, renderbuffer)
+        return int(GL.glGetRenderbufferParameteriv(GL.GL_RENDERBUFFER, GL.GL_RENDERBUFFER_INTERNAL_FORMAT))
+
+    model = build_demo_scene()
+    with FisheyeRenderer(model, [MOUNTS[0]], lens=FisheyeLens(size=32)) as cam:
+        cam._check_open()
+        assert cam._face_buffers is not None
+        theirs = depth_format(int(cam._mjr_context.offDepthStencil))
+        ours = {depth_format(rb) for rb in cam._face_buffers._renderbuffers[1::2]}  # colour, depth per face
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, 0)
+    assert ours == {theirs}

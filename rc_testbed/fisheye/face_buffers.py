@@ -25,11 +25,22 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from rc_testbed.fisheye.cube import Viewport
+
+
+def _depth_format(GL: Any) -> int:  # noqa: N803 - the module, named as PyOpenGL names it
+    """The depth-stencil format MuJoCo gives its own offscreen buffer: 32-bit float depth where
+    the GL has it (core since OpenGL 3.0), which keeps MuJoCo's reversed depth range as precise
+    in a face's buffer as in the atlas; else 24-bit."""
+    version = GL.glGetString(GL.GL_VERSION) or b""
+    major = int(version.split(b".")[0]) if version[:1].isdigit() else 0
+    depth_format: int = GL.GL_DEPTH32F_STENCIL8 if major >= 3 else GL.GL_DEPTH24_STENCIL8
+    return depth_format
 
 
 class FaceBuffers:
@@ -54,6 +65,7 @@ class FaceBuffers:
         # Byte offset of each face's bottom-left pixel in a C-ordered (H, W, 4) atlas.
         self._offsets = [4 * (vp.y * atlas_width_px + vp.x) for vp in viewports]
         self.rects = [mujoco.MjrRect(0, 0, w, h) for w, h in self._sizes]
+        self._depth_format = _depth_format(GL)
         self._framebuffers: list[int] = []
         self._renderbuffers: list[int] = []
         try:
@@ -69,7 +81,7 @@ class FaceBuffers:
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, framebuffer)
         for storage, attachment in (
             (GL.GL_RGBA8, GL.GL_COLOR_ATTACHMENT0),
-            (GL.GL_DEPTH24_STENCIL8, GL.GL_DEPTH_STENCIL_ATTACHMENT),  # mjr_render clears and may use stencil
+            (self._depth_format, GL.GL_DEPTH_STENCIL_ATTACHMENT),  # mjr_render clears and may use stencil
         ):
             renderbuffer = int(GL.glGenRenderbuffers(1))
             self._renderbuffers.append(renderbuffer)
