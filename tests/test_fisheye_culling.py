@@ -249,29 +249,31 @@ def test_a_randomised_overtake_renders_the_same_with_and_without_culling():
 def test_culled_geoms_out_of_order_in_the_scene_render_the_same():
     # An infinite plane between the geoms (never culled): the culled rows skip it, and the faces'
     # types must still land on the right geoms.
-    xml = """
-    <mujoco>
-      <worldbody>
-        <light pos="0 0 3"/>
-        <body name="rig"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><camera name="eye"/></body>
+    geoms = """
         <geom type="box" size="0.2 0.2 0.2" pos="0 0 -1" rgba="1 0 0 1"/>
         <geom type="plane" size="0 0 0.1" pos="0 -0.8 0" zaxis="0 1 0" rgba="0.3 0.5 0.3 1"/>
         <geom type="sphere" size="0.2" pos="0 0 1.5" rgba="0 0 1 1"/>
         <geom type="capsule" size="0.1 0.3" pos="1.2 0 -0.4" rgba="0 1 0 1"/>
-        <geom type="ellipsoid" size="0.1 0.2 0.3" pos="-1.1 0.4 0.2" rgba="1 1 0 1"/>
-      </worldbody>
-    </mujoco>"""
+        <geom type="ellipsoid" size="0.1 0.2 0.3" pos="-1.1 0.4 0.2" rgba="1 1 0 1"/>"""
     hidden = 0
-    for rows, face_types in _turned_rig(xml, np.random.default_rng(5).normal(size=(4, 4))):
+    for rows, face_types in _turned_rig(geoms, np.random.default_rng(5).normal(size=(4, 4))):
         assert rows.tolist() == [0, 2, 3, 4], rows
         hidden += int((face_types == mujoco.mjtGeom.mjGEOM_NONE).sum())
     assert hidden > 0
 
 
-def _turned_rig(xml: str, quats):
-    """(culled rows, face types) with the free body `rig` turned to each of `quats`, after asserting
-    that the culled and unculled renderers draw the same images of `xml` at its camera `eye`."""
-    model = mujoco.MjModel.from_xml_string(xml)
+def _turned_rig(geoms: str, quats, rig_pos: str = "0 0 0"):
+    """(culled rows, face types) with a free camera rig at `rig_pos` among `geoms` (MJCF), turned to
+    each of `quats`, after asserting that the culled and unculled renderers draw the same images."""
+    model = mujoco.MjModel.from_xml_string(f"""
+    <mujoco>
+      <worldbody>
+        <light pos="0 0 3"/>
+        <body name="rig" pos="{rig_pos}"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+          <camera name="eye"/></body>
+        {geoms}
+      </worldbody>
+    </mujoco>""")
     data = mujoco.MjData(model)
     mujoco.mj_resetData(model, data)
     with FisheyeRenderer(model, ["eye"], cull=True) as culled, FisheyeRenderer(model, ["eye"], cull=False) as full:
@@ -372,20 +374,14 @@ def test_a_capsule_whose_end_cap_alone_reaches_into_view_is_drawn():
 def test_a_finite_plane_is_culled_by_its_rectangle_and_an_infinite_one_never():
     # A camera above a finite floor, turned about: the floor drops out of the faces that look away
     # from it, the images stay those of the unculled renderer, and an infinite wall is kept.
-    xml = """
-    <mujoco>
-      <worldbody>
-        <light pos="0 0 3"/>
-        <body name="rig" pos="0 0 0.5"><freejoint/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
-          <camera name="eye"/></body>
+    geoms = """
         <geom name="floor" type="plane" size="3 2 0.5" rgba="0.3 0.5 0.3 1"/>
         <geom name="wall" type="plane" size="0 0 0.5" pos="0 6 0" zaxis="0 -1 0" rgba="0.6 0.4 0.3 1"/>
-        <geom type="box" size="0.2 0.2 0.2" pos="1 0 0.2" rgba="1 0 0 1"/>
-      </worldbody>
-    </mujoco>"""
+        <geom type="box" size="0.2 0.2 0.2" pos="1 0 0.2" rgba="1 0 0 1"/>"""
     looking_up = np.array([0.0, 1.0, 0.0, 0.0])  # the camera's -z (its view) turned to the world's +z
+    quats = [looking_up, *np.random.default_rng(11).normal(size=(5, 4))]
     floor_hidden = 0
-    for rows, face_types in _turned_rig(xml, [looking_up, *np.random.default_rng(11).normal(size=(5, 4))]):
+    for rows, face_types in _turned_rig(geoms, quats, rig_pos="0 0 0.5"):
         assert rows.tolist() == [0, 2], rows  # the scene's floor and box; the wall is not a culled row
         floor_hidden += int((face_types[:, 0] == mujoco.mjtGeom.mjGEOM_NONE).sum())
     assert floor_hidden > 0

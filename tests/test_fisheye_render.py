@@ -183,18 +183,24 @@ def test_model_is_not_modified():
     assert before[:2] == after[:2] and np.array_equal(before[2], after[2])
 
 
-def test_stacking_faces_in_the_atlas_changes_the_image_by_at_most_two_levels(monkeypatch):
-    # The trimmed up and down faces share one atlas column (cube.layout). A face drawn at
-    # another place in the buffer rasterises a hair differently (llvmpipe's viewport
-    # transform rounds otherwise), so a few pixels may move by a level or two, never more,
-    # against every face side by side, on the track scene with both mounts.
-    from rc_testbed.fisheye import cube
+def _track_frame():
     from rc_testbed.world.scene import build_model
 
     model = build_model()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_stacking_faces_in_the_atlas_changes_the_image_by_at_most_two_levels(monkeypatch):
+    # The trimmed up and down faces share one atlas column (cube.layout). A face drawn at
+    # another place in the buffer rasterises a hair differently (llvmpipe's viewport
+    # transform rounds otherwise), so a few pixels may move by a level or two, never more,
+    # against every face side by side, on the track scene with both mounts.
+    from rc_testbed.fisheye import cube
+
+    model, data = _track_frame()
     mounts = ["car0/fisheye", "car1/fisheye"]
     with FisheyeRenderer(model, mounts) as cam:
         stacked = cam.render(data).astype(int)
@@ -215,16 +221,6 @@ def test_stacking_faces_in_the_atlas_changes_the_image_by_at_most_two_levels(mon
     difference = np.abs(stacked - before).max(axis=-1)
     assert difference.max() <= 2
     assert (difference > 0).mean() < 0.005
-
-
-def _track_frame():
-    from rc_testbed.world.scene import build_model
-
-    model = build_model()
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    mujoco.mj_forward(model, data)
-    return model, data
 
 
 def _without_face_buffers(cam: FisheyeRenderer) -> FisheyeRenderer:

@@ -17,17 +17,14 @@ import ctypes
 import mujoco
 import numpy as np
 
+from rc_testbed.fisheye.geom_table import buffer_address
+
 # Words (4 bytes) into one mjvGLCamera.
 POSE = slice(0, 9)  # pos, forward, up
 FRUSTUM = slice(9, 13)  # center, width, bottom, top
 POSE_AND_FRUSTUM = slice(0, 13)
 NEAR, FAR, ORTHOGRAPHIC = 13, 14, 15
 _SCALARS = ("frustum_center", "frustum_width", "frustum_bottom", "frustum_top", "frustum_near", "frustum_far")
-
-
-def _address(array: np.ndarray) -> int:
-    address: int = array.__array_interface__["data"][0]
-    return address
 
 
 def eye_table(scene: mujoco.MjvScene) -> tuple[np.ndarray, np.ndarray] | None:
@@ -38,11 +35,11 @@ def eye_table(scene: mujoco.MjvScene) -> tuple[np.ndarray, np.ndarray] | None:
     The views are valid while `scene` lives.
     """
     eyes = scene.camera
-    base = _address(eyes[0].pos)
-    stride = _address(eyes[1].pos) - base
+    base = buffer_address(eyes[0].pos)
+    stride = buffer_address(eyes[1].pos) - base
     if stride % 4 or stride < 4 * (ORTHOGRAPHIC + 1):
         return None
-    if (_address(eyes[0].forward) - base, _address(eyes[0].up) - base) != (12, 24):
+    if (buffer_address(eyes[0].forward) - base, buffer_address(eyes[0].up) - base) != (12, 24):
         return None
     words = (ctypes.c_byte * (2 * stride)).from_address(base)
     floats = np.frombuffer(memoryview(words), dtype=np.float32).reshape(2, stride // 4)

@@ -42,7 +42,8 @@ GEOM_DTYPE = np.dtype(
 )
 
 
-def _address(array: np.ndarray) -> int:
+def buffer_address(array: np.ndarray) -> int:
+    """Where `array`'s data starts: the bindings' arrays alias MuJoCo's own structs."""
     address: int = array.__array_interface__["data"][0]
     return address
 
@@ -56,11 +57,11 @@ def geom_table(scene: mujoco.MjvScene) -> np.ndarray | None:
     geoms = scene.geoms
     if scene.maxgeom < 2:
         return None
-    base = _address(geoms[0].size) - _FIELDS["size"][1]
-    if _address(geoms[1].size) - _address(geoms[0].size) != _ITEMSIZE:
+    base = buffer_address(geoms[0].size) - _FIELDS["size"][1]
+    if buffer_address(geoms[1].size) - buffer_address(geoms[0].size) != _ITEMSIZE:
         return None
     for name in ("pos", "mat", "rgba"):
-        if _address(getattr(geoms[0], name)) - base != _FIELDS[name][1]:
+        if buffer_address(getattr(geoms[0], name)) - base != _FIELDS[name][1]:
             return None
     buffer = (ctypes.c_byte * (_ITEMSIZE * scene.maxgeom)).from_address(base)
     table = np.frombuffer(buffer, dtype=GEOM_DTYPE)
