@@ -1,7 +1,7 @@
 # `pip install pre-commit && pre-commit install` runs the same checks as .ci/run before every commit.
 repos:
   - repo: https://github.com/astral-sh/ruff-pre-commit
-    rev: v0.17.7
+    rev: v0.17.8
     hooks:
       - id: ruff-check
       - id: ruff-format

@@ -36,7 +36,7 @@ def render_label_image(steering: float, throttle: float, size: int, rng: np.rand
 def _smooth_walk(rng: np.random.Generator, n: int, lo: float, hi: float) -> np.ndarray:
     x: np.ndarray = np.cumsum(rng.normal(0.0, 0.15, n))
     x = np.convolve(x, np.ones(5) / 5, mode="same")
-    x = lo + (hi - lo) * (np.tanh(x - x.mean()) + 1.0) / 2.0
+    x = np.asarray(lo + (hi - lo) * (np.tanh(x - x.mean()) + 1.0) / 2.0)
     return x.astype(np.float32)
 
 

@@ -69,16 +69,16 @@ class FisheyeLens:
         """Off-axis angle (rad) -> distance from the principal point (px)."""
         theta = np.asarray(theta, dtype=np.float64)
         if self.model == "equidistant":
-            return self.f * theta
-        return 2.0 * self.f * np.sin(theta / 2.0)
+            return np.asarray(self.f * theta)
+        return np.asarray(2.0 * self.f * np.sin(theta / 2.0))
 
     def radius_to_theta(self, r: np.ndarray) -> np.ndarray:
         """Distance from the principal point (px) -> off-axis angle (rad)."""
         r = np.asarray(r, dtype=np.float64)
         if self.model == "equidistant":
-            return r / self.f
+            return np.asarray(r / self.f)
         # Clip so radii past the equisolid horizon (theta = 180 deg) stay finite.
-        return 2.0 * np.arcsin(np.clip(r / (2.0 * self.f), -1.0, 1.0))
+        return np.asarray(2.0 * np.arcsin(np.clip(r / (2.0 * self.f), -1.0, 1.0)))
 
     def project(self, dirs: np.ndarray) -> np.ndarray:
         """Camera-frame directions (N, 3), any length > 0 -> pixel coordinates (N, 2) [u, v].
@@ -118,7 +118,7 @@ class FisheyeLens:
         """(size, size) bool: pixels whose centre lies inside the image circle."""
         uv = self.pixel_centres()
         r = np.hypot(uv[..., 0] - self.cx, uv[..., 1] - self.cy)
-        return r <= self.radius_px
+        return np.asarray(r <= self.radius_px)
 
     def intrinsics(self) -> dict[str, Any]:
         """The numbers to publish beside every image stream (JSON-ready)."""
