@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 MODELS = ("equidistant", "equisolid")
 
@@ -67,18 +68,18 @@ class FisheyeLens:
 
     def theta_to_radius(self, theta: np.ndarray) -> np.ndarray:
         """Off-axis angle (rad) -> distance from the principal point (px)."""
-        theta = np.asarray(theta, dtype=np.float64)
+        angle: npt.NDArray[np.float64] = np.asarray(theta, dtype=np.float64)
         if self.model == "equidistant":
-            return np.asarray(self.f * theta)
-        return np.asarray(2.0 * self.f * np.sin(theta / 2.0))
+            return self.f * angle
+        return 2.0 * self.f * np.sin(angle / 2.0)
 
     def radius_to_theta(self, r: np.ndarray) -> np.ndarray:
         """Distance from the principal point (px) -> off-axis angle (rad)."""
-        r = np.asarray(r, dtype=np.float64)
+        radius: npt.NDArray[np.float64] = np.asarray(r, dtype=np.float64)
         if self.model == "equidistant":
-            return np.asarray(r / self.f)
+            return radius / self.f
         # Clip so radii past the equisolid horizon (theta = 180 deg) stay finite.
-        return np.asarray(2.0 * np.arcsin(np.clip(r / (2.0 * self.f), -1.0, 1.0)))
+        return 2.0 * np.arcsin(np.clip(radius / (2.0 * self.f), -1.0, 1.0))
 
     def project(self, dirs: np.ndarray) -> np.ndarray:
         """Camera-frame directions (N, 3), any length > 0 -> pixel coordinates (N, 2) [u, v].
@@ -117,8 +118,8 @@ class FisheyeLens:
     def inside_mask(self) -> np.ndarray:
         """(size, size) bool: pixels whose centre lies inside the image circle."""
         uv = self.pixel_centres()
-        r = np.hypot(uv[..., 0] - self.cx, uv[..., 1] - self.cy)
-        return np.asarray(r <= self.radius_px)
+        r: npt.NDArray[np.float64] = np.hypot(uv[..., 0] - self.cx, uv[..., 1] - self.cy)
+        return r <= self.radius_px
 
     def intrinsics(self) -> dict[str, Any]:
         """The numbers to publish beside every image stream (JSON-ready)."""
